@@ -1,0 +1,132 @@
+"""The arrays of one run, as the loop fills them, and the static scene description.
+
+Everything downstream (metrics, recording, plots) reads these float64 arrays,
+never the .rrd file. N is the number of control steps + 1 (the initial sample).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from models.base import FloatArray
+
+
+@dataclass(frozen=True)
+class GeomVisual:
+    """One visual geom of the plant, fixed in its body frame.
+
+    body: index into `RunArrays.body_names` (-1: the world).
+    kind: "plane" | "sphere" | "capsule" | "ellipsoid" | "cylinder" | "box" | "mesh".
+    size: MuJoCo's geom size (3,) (half-sizes / radius, half-length).
+    pos: (3,) position in the body frame [m]; quat: (4,) orientation, wxyz (MuJoCo order).
+    rgba: (4,) colour in [0, 1].
+    vertices / faces: mesh data (V x 3 float, F x 3 int) for kind "mesh", else None.
+    """
+
+    name: str
+    body: int
+    kind: str
+    size: FloatArray
+    pos: FloatArray
+    quat: FloatArray
+    rgba: FloatArray
+    vertices: FloatArray | None = None
+    faces: np.ndarray | None = None
+
+
+@dataclass
+class RunArrays:
+    """Time series of a run (float64), filled step by step, trimmed at the end.
+
+    t: (N,) simulated time [s] at the control steps.
+    x: (N x n) true paper state; x_ref: (N x n) reference state.
+    u: (N x m) applied input (held from t[k] to t[k+1]); u_ref: (N x m) feedforward input.
+    x_hat: (N x n) estimate, or None when no estimator runs.
+    vel, vel_hat: (N x 2) true and estimated planar velocity [m/s] (vel_hat None without estimator).
+    rho_used, solve_us: (N,) Riccati figures per step (nan where none); feasible, singular: (N,) bool.
+    body_pos: (N x nbody x 3) world positions, body_quat: (N x nbody x 4) wxyz, or None
+      (the model plant has no bodies).
+    """
+
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    t: FloatArray
+    x: FloatArray
+    x_ref: FloatArray
+    u: FloatArray
+    u_ref: FloatArray
+    vel: FloatArray
+    rho_used: FloatArray
+    solve_us: FloatArray
+    feasible: np.ndarray
+    singular: np.ndarray
+    x_hat: FloatArray | None = None
+    vel_hat: FloatArray | None = None
+    body_pos: FloatArray | None = None
+    body_quat: FloatArray | None = None
+    body_names: tuple[str, ...] = ()
+    geoms: list[GeomVisual] = field(default_factory=list)
+
+    @staticmethod
+    def allocate(
+        n_steps: int,
+        state_names: tuple[str, ...],
+        input_names: tuple[str, ...],
+        *,
+        with_estimate: bool,
+        n_bodies: int = 0,
+    ) -> RunArrays:
+        """Pre-allocate arrays for n_steps + 1 samples, filled with nan."""
+        N = n_steps + 1
+        n, m = len(state_names), len(input_names)
+
+        def nan(*shape: int) -> FloatArray:
+            return np.full(shape, np.nan)
+
+        return RunArrays(
+            state_names=state_names,
+            input_names=input_names,
+            t=nan(N),
+            x=nan(N, n),
+            x_ref=nan(N, n),
+            u=nan(N, m),
+            u_ref=nan(N, m),
+            vel=nan(N, 2),
+            rho_used=nan(N),
+            solve_us=nan(N),
+            feasible=np.ones(N, dtype=bool),
+            singular=np.zeros(N, dtype=bool),
+            x_hat=nan(N, n) if with_estimate else None,
+            vel_hat=nan(N, 2) if with_estimate else None,
+            body_pos=nan(N, n_bodies, 3) if n_bodies else None,
+            body_quat=nan(N, n_bodies, 4) if n_bodies else None,
+        )
+
+    def trimmed(self, count: int) -> RunArrays:
+        """The first `count` samples (a run that stopped early keeps what it has)."""
+
+        def cut(a: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None else a[:count]
+
+        return RunArrays(
+            state_names=self.state_names,
+            input_names=self.input_names,
+            t=self.t[:count],
+            x=self.x[:count],
+            x_ref=self.x_ref[:count],
+            u=self.u[:count],
+            u_ref=self.u_ref[:count],
+            vel=self.vel[:count],
+            rho_used=self.rho_used[:count],
+            solve_us=self.solve_us[:count],
+            feasible=self.feasible[:count],
+            singular=self.singular[:count],
+            x_hat=cut(self.x_hat),
+            vel_hat=cut(self.vel_hat),
+            body_pos=cut(self.body_pos),
+            body_quat=cut(self.body_quat),
+            body_names=self.body_names,
+            geoms=self.geoms,
+        )

@@ -1,0 +1,1 @@
+"""The seed's vehicle models as pure numpy functions (no MuJoCo, no I/O)."""

@@ -1,0 +1,80 @@
+"""What every vehicle model shares: the `Model` bundle and angle wrapping.
+
+A model is a set of pure functions over numpy arrays with its parameters bound
+(``functools.partial``). Controllers and estimators only see this bundle, so the
+same H-infinity controller serves the unicycle and the motorcycle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def wrap_angle(a: FloatArray | float) -> FloatArray:
+    """Wrap angles to [-pi, pi)."""
+    return np.asarray((np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class Model:
+    """A continuous-time model x_dot = f(x, u) with analytic Jacobians.
+
+    Attributes:
+      name: short identifier ("unicycle", "motorcycle").
+      state_names: names of the n states, in order.
+      input_names: names of the m inputs, in order.
+      angle_states: indices of states that are angles (wrapped in errors).
+      f: (x (n,), u (m,)) -> x_dot (n,).
+      jacobians: (x (n,), u (m,)) -> (A (n x n), B (n x m)) = (df/dx, df/du).
+    """
+
+    name: str
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    angle_states: tuple[int, ...]
+    f: Callable[[FloatArray, FloatArray], FloatArray]
+    jacobians: Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
+
+    @property
+    def n(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def m(self) -> int:
+        return len(self.input_names)
+
+    def error(self, x: FloatArray, x_ref: FloatArray) -> FloatArray:
+        """Tracking error x - x_ref with angle states wrapped to [-pi, pi). Works on (..., n)."""
+        e = np.asarray(x, dtype=np.float64) - np.asarray(x_ref, dtype=np.float64)
+        if self.angle_states:
+            idx = list(self.angle_states)
+            e[..., idx] = wrap_angle(e[..., idx])
+        return e
+
+    def index(self, name: str) -> int:
+        return self.state_names.index(name)
+
+
+class Reference(Protocol):
+    """A reference trajectory: states, feedforward inputs and the flat output.
+
+    `state(t)` is x_ref (n,) in the model's state order, `input(t)` is the u* of
+    eqs. 7.5 / 7.82 (the input that moves the model along the reference), and
+    `flat(t)` returns the planar position, velocity and acceleration (each (2,))
+    of the path, used by the flatness-based controller (eq. 7.54).
+    """
+
+    state_names: tuple[str, ...]
+
+    def state(self, t: float) -> FloatArray: ...
+
+    def input(self, t: float) -> FloatArray: ...
+
+    def flat(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]: ...
