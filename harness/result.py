@@ -45,7 +45,8 @@ class RunArrays:
     u: (N x m) applied input (held from t[k] to t[k+1]); u_ref: (N x m) feedforward input.
     x_hat: (N x n) estimate, or None when no estimator runs.
     vel, vel_hat: (N x 2) true and estimated planar velocity [m/s] (vel_hat None without estimator).
-    rho_used, solve_us: (N,) Riccati figures per step (nan where none); feasible, singular: (N,) bool.
+    rho_used, solve_us: (N,) Riccati figures per step (nan where none).
+    feasible, singular: (N,) bool flags per step.
     body_pos: (N x nbody x 3) world positions, body_quat: (N x nbody x 4) wxyz, or None
       (the model plant has no bodies).
     """
