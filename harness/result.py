@@ -7,6 +7,7 @@ never the .rrd file. N is the number of control steps + 1 (the initial sample).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -130,4 +131,46 @@ class RunArrays:
             body_quat=cut(self.body_quat),
             body_names=self.body_names,
             geoms=self.geoms,
+        )
+
+
+_ARRAY_FIELDS = (
+    "t",
+    "x",
+    "x_ref",
+    "u",
+    "u_ref",
+    "vel",
+    "rho_used",
+    "solve_us",
+    "feasible",
+    "singular",
+    "x_hat",
+    "vel_hat",
+    "body_pos",
+    "body_quat",
+)
+
+
+def save_arrays(path: str | Path, arrays: RunArrays) -> None:
+    """Write the run's arrays to an .npz (float64 kept exactly); geoms are not stored."""
+    data: dict[str, np.ndarray] = {
+        k: getattr(arrays, k) for k in _ARRAY_FIELDS if getattr(arrays, k) is not None
+    }
+    data["state_names"] = np.array(arrays.state_names)
+    data["input_names"] = np.array(arrays.input_names)
+    data["body_names"] = np.array(arrays.body_names)
+    with open(path, "wb") as fh:
+        np.savez_compressed(fh, **data)
+
+
+def load_arrays(path: str | Path) -> RunArrays:
+    """Read arrays written by `save_arrays`."""
+    with np.load(path) as z:
+        get = {k: (z[k] if k in z.files else None) for k in _ARRAY_FIELDS}
+        return RunArrays(
+            state_names=tuple(str(s) for s in z["state_names"]),
+            input_names=tuple(str(s) for s in z["input_names"]),
+            body_names=tuple(str(s) for s in z["body_names"]),
+            **get,  # type: ignore[arg-type]
         )
