@@ -1,0 +1,193 @@
+"""The one explicit factory: scenario -> model, plant, reference, sensors, estimator, controller.
+
+No registries and no keyword pass-through: each `match` arm names what it builds
+and with which fields of the scenario.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers.base import Controller, StepInfo
+from estimators.base import Estimator
+from harness.plants import ModelPlant, Plant
+from harness.scenario import Scenario
+from harness.sensors import Sensors
+from models.base import FloatArray, Model, Reference
+from models.belief import Belief
+from models.motorcycle import MotorcycleParams
+
+# Default diagonal of Q per vehicle, in the model's state order.
+DEFAULT_Q = {
+    "unicycle": (10.0, 10.0, 10.0),
+    "motorcycle": (10.0, 10.0, 10.0, 10.0, 1.0, 1.0, 1.0),
+}
+
+
+@dataclass
+class Setup:
+    """Everything one run needs, built from a scenario."""
+
+    model: Model
+    plant: Plant
+    reference: Reference
+    controller: Controller
+    sensors: Sensors | None
+    estimator: Estimator | None
+
+
+class FeedforwardOnly:
+    """controller.kind none: no feedback; the input is the reference's feedforward u*."""
+
+    def __init__(self) -> None:
+        self.info = StepInfo()
+
+    def reset(self, u0: FloatArray) -> None:
+        self.info = StepInfo()
+
+    def __call__(self, t: float, belief: Belief, ref: Reference) -> FloatArray:
+        return np.asarray(ref.input(t), dtype=np.float64)
+
+
+# A plant is expensive to build (MJCF compile); sweeps and suites reuse one per
+# configuration within a process. Keys hold only what changes the compiled model.
+_PLANT_CACHE: dict[tuple[object, ...], Plant] = {}
+
+
+def build_plant(scn: Scenario) -> Plant:
+    """The true plant. MuJoCo plants are cached per process and reset by the loop."""
+    pc = scn.plant
+    match (scn.vehicle, pc.kind):
+        case ("unicycle", "model"):
+            from models.unicycle import unicycle_model
+
+            return ModelPlant(unicycle_model(), timestep=pc.timestep)
+        case ("motorcycle", "model"):
+            from models.motorcycle import motorcycle_model
+
+            return ModelPlant(motorcycle_model(MotorcycleParams()), timestep=pc.timestep)
+        case ("unicycle", "mujoco"):
+            key: tuple[object, ...] = ("unicycle", pc.timestep, pc.mass_scale)
+            if key not in _PLANT_CACHE:
+                from harness.plants_mujoco import MujocoUnicyclePlant
+
+                _PLANT_CACHE[key] = MujocoUnicyclePlant(
+                    timestep=pc.timestep, mass_scale=pc.mass_scale
+                )
+            return _PLANT_CACHE[key]
+        case ("motorcycle", "mujoco"):
+            key = ("motorcycle", pc.timestep, pc.mass_scale, pc.trail, pc.head_angle)
+            if key not in _PLANT_CACHE:
+                from harness.plants_motorcycle import MujocoMotorcyclePlant
+
+                _PLANT_CACHE[key] = MujocoMotorcyclePlant(
+                    timestep=pc.timestep,
+                    mass_scale=pc.mass_scale,
+                    trail=pc.trail,
+                    head_angle=pc.head_angle,
+                )
+            return _PLANT_CACHE[key]
+    raise AssertionError(f"unhandled plant {scn.vehicle}/{pc.kind}")
+
+
+def build_reference(scn: Scenario, model: Model, params: MotorcycleParams | None) -> Reference:
+    rc = scn.reference
+    wps = [list(p) for p in rc.waypoints] if rc.waypoints is not None else None
+    if scn.vehicle == "unicycle":
+        from harness.reference import unicycle_reference
+
+        return unicycle_reference(rc.path, speed=rc.speed, size=rc.size, waypoints=wps)
+    from harness.reference_motorcycle import motorcycle_reference
+
+    return motorcycle_reference(
+        rc.path, speed=rc.speed, params=params or MotorcycleParams(), size=rc.size, waypoints=wps
+    )
+
+
+def build_controller(scn: Scenario, model: Model) -> Controller:
+    cc = scn.controller
+    q = tuple(cc.q) if cc.q is not None else DEFAULT_Q[scn.vehicle]
+    match cc.kind:
+        case "hinf":
+            from controllers.hinf import HinfController
+
+            return HinfController(
+                model=model,
+                r=cc.r,
+                rho=cc.rho,
+                q=q,
+                feedforward=cc.feedforward,
+                on_infeasible=cc.on_infeasible,
+                rho_margin=cc.rho_margin,
+                solver=cc.solver,
+            )
+        case "lqr":
+            from controllers.hinf import HinfController
+
+            return HinfController(
+                model=model,
+                r=cc.r,
+                rho=float("inf"),
+                q=q,
+                feedforward=cc.feedforward,
+                on_infeasible="error",
+                solver=cc.solver,
+            )
+        case "flatness":
+            from controllers.flatness import FlatnessController
+
+            return FlatnessController(poles=cc.poles, dt=1.0 / cc.rate_hz, xi_min=cc.xi_min)
+        case "none":
+            return FeedforwardOnly()
+    raise AssertionError(f"unhandled controller {cc.kind}")
+
+
+def build_estimator(scn: Scenario, model: Model, sensors: Sensors) -> Estimator | None:
+    ec = scn.estimator
+    meas_std = sensors.noise_std_by_state(model.n)
+    match ec.kind:
+        case "none":
+            return None
+        case "ekf":
+            from estimators.ekf import Ekf
+
+            return Ekf(model=model, meas_std=meas_std, process_var=ec.process_var)
+        case "dkf":
+            from estimators.dkf import Dkf
+
+            return Dkf(model=model, meas_std=meas_std, process_var=ec.process_var)
+        case "hinf":
+            from estimators.hinf_kf import HinfKalmanFilter
+
+            return HinfKalmanFilter(
+                model=model, meas_std=meas_std, process_var=ec.process_var, theta=ec.theta
+            )
+        case "ukf":
+            from estimators.ukf import Ukf
+
+            return Ukf(model=model, meas_std=meas_std, process_var=ec.process_var)
+    raise AssertionError(f"unhandled estimator {ec.kind}")
+
+
+def build(scn: Scenario) -> Setup:
+    plant = build_plant(scn)
+    params = getattr(plant, "params", None) if scn.vehicle == "motorcycle" else None
+    if scn.vehicle == "unicycle":
+        from models.unicycle import unicycle_model
+
+        model = unicycle_model()
+    else:
+        from models.motorcycle import motorcycle_model
+
+        model = motorcycle_model(params or MotorcycleParams())
+    reference = build_reference(scn, model, params)
+    controller = build_controller(scn, model)
+    sensors = None
+    estimator = None
+    if scn.estimator.kind != "none":
+        ec = scn.estimator
+        sensors = Sensors.build(model, ec.measure, ec.noise_std, ec.rate_hz, scn.controller.rate_hz)
+        estimator = build_estimator(scn, model, sensors)
+    return Setup(model, plant, reference, controller, sensors, estimator)

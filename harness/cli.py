@@ -1,0 +1,197 @@
+"""The `unimoto` command line (DESIGN.md section 2.1).
+
+Exit codes: 0 status ok; 1 the run ran but its status is not ok (or the suite
+found a regression); 2 bad input (one line on stderr naming the file and the
+field, no traceback, no output files); 128 + signal when interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from models.errors import ScenarioError, UnimotoError
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.3e}"
+    return str(v)
+
+
+def print_run_table(m: dict[str, Any]) -> None:
+    names = list(m["rmse"])
+    print(f"{m['scenario']}: status {m['status']}" + (f" ({m['message']})" if m["message"] else ""))
+    width = max(len(n) for n in names + ["state"]) + 2
+    cols = ["rmse", "late_rmse", "max_abs_error"]
+    if "estimation_rmse" in m:
+        cols.append("estimation_rmse")
+    print("state".ljust(width) + "".join(c.rjust(17) for c in cols))
+    for n in names:
+        print(n.ljust(width) + "".join(_fmt(m[c].get(n)).rjust(17) for c in cols))
+    ric = m.get("riccati", {})
+    if ric.get("solves"):
+        print(
+            f"riccati: {ric['solves']} solves, {ric['infeasible']} infeasible, "
+            f"median {_fmt(ric['median_us'])} us, rho used max {_fmt(ric['rho_used_max'])}"
+        )
+    for w in m.get("warnings", []):
+        print(f"warning: {w}")
+    print(f"sim {m['sim_time_s']:.2f} s in {m['wall_time_s']:.2f} s wall -> {m['recording']}")
+
+
+def _quiet() -> bool:
+    return os.environ.get("CI", "").lower() in ("1", "true", "yes") or not sys.stderr.isatty()
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from harness import run as run_mod
+    from harness.scenario import load
+
+    scn = load(args.scenario, args.set)
+    stop = run_mod.install_signal_handlers()
+    out = run_mod.run(
+        scenario=scn, out_dir=Path(args.out), stop=stop, progress=not _quiet(), source=args.scenario
+    )
+    print_run_table(out.metrics)
+    return run_mod.exit_code(out.metrics["status"], stop)
+
+
+def cmd_suite(args: argparse.Namespace) -> int:
+    from harness.suite import run_suite
+
+    return run_suite(
+        paths=[Path(p) for p in args.paths] or [Path("scenarios")],
+        baseline=Path(args.baseline),
+        update=args.update,
+        jobs=args.jobs,
+        out_dir=Path(args.out),
+        progress=not _quiet(),
+    )
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from harness.sweep import run_sweep
+
+    return run_sweep(
+        scenario=Path(args.scenario),
+        grids=args.grid,
+        overrides=args.set,
+        seeds=args.seeds,
+        jobs=args.jobs,
+        backend=args.backend,
+        address=args.address,
+        out_dir=Path(args.out),
+        progress=not _quiet(),
+    )
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    from harness.inspect import describe
+
+    print(describe(Path(args.path)))
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    import json
+
+    from harness.plot import plot_run
+    from harness.result import load_arrays
+
+    path = Path(args.path)
+    if path.suffix == ".json":
+        try:
+            meta = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise ScenarioError(f"{path}: file not found") from None
+        except (OSError, ValueError) as exc:
+            raise ScenarioError(f"{path}: not a metrics file ({exc})") from None
+        npz = Path(meta.get("arrays") or path.with_suffix(".npz"))
+        if not npz.is_absolute() and not npz.exists():
+            npz = path.with_suffix(".npz")
+        title = f"{meta.get('scenario', path.stem)} ({meta.get('status', '?')})"
+    elif path.suffix == ".npz":
+        npz, title = path, path.stem
+    else:
+        raise ScenarioError(f"{path}: expected a RUN.json (or its RUN.npz)")
+    if not npz.exists():
+        raise ScenarioError(f"{npz}: arrays file not found (written by `unimoto run`)")
+    out_dir = Path(args.out) if args.out else path.parent
+    files = plot_run(load_arrays(npz), out_dir=out_dir, stem=path.stem, title=title)
+    for f in files:
+        print(f)
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from harness.bench import main as bench_main
+
+    return bench_main(out=Path(args.out) if args.out else None, quick=args.quick)
+
+
+def make_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="unimoto", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="run one scenario headless")
+    r.add_argument("scenario")
+    r.add_argument("--out", default="runs", help="output directory (default runs/)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    r.set_defaults(func=cmd_run)
+
+    s = sub.add_parser("suite", help="run scenarios and compare RMSE with the baseline")
+    s.add_argument("paths", nargs="*", help="scenario files or folders (default scenarios/)")
+    s.add_argument("--baseline", default="scenarios/baseline.json")
+    s.add_argument("--update", action="store_true", help="rewrite the baseline")
+    s.add_argument("--jobs", type=int, default=1)
+    s.add_argument("--out", default="runs/suite")
+    s.set_defaults(func=cmd_suite)
+
+    w = sub.add_parser("sweep", help="grid x seeds of one scenario")
+    w.add_argument("scenario")
+    w.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...")
+    w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    w.add_argument("--seeds", type=int, default=1)
+    w.add_argument("--jobs", type=int, default=1)
+    w.add_argument("--backend", choices=["local", "ray"], default="local")
+    w.add_argument("--address", default=None, help="Ray cluster address (default: local Ray)")
+    w.add_argument("--out", default="runs/sweep")
+    w.set_defaults(func=cmd_sweep)
+
+    i = sub.add_parser("inspect", help="describe a RUN.rrd or RUN.json")
+    i.add_argument("path")
+    i.set_defaults(func=cmd_inspect)
+
+    pl = sub.add_parser("plot", help="PNG figures of a run")
+    pl.add_argument("path", help="RUN.json")
+    pl.add_argument("--out", default=None)
+    pl.set_defaults(func=cmd_plot)
+
+    b = sub.add_parser("bench", help="benchmark ratios measured side by side")
+    b.add_argument("--out", default=None, help="write the figures to this JSON file")
+    b.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ScenarioError as exc:
+        print(f"unimoto: error: {exc}", file=sys.stderr)
+        return 2
+    except UnimotoError as exc:
+        print(f"unimoto: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

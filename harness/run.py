@@ -1,0 +1,317 @@
+"""The run loop: plant -> sensors -> estimator -> controller -> plant, at the control rate.
+
+`run(scenario=..., out_dir=...)` always leaves three files behind, each written
+under a temporary name and renamed when complete: the recording (.rrd), the
+arrays (.npz) and, last, the metrics (.json). A run that fails (the vehicle
+falls, the Riccati equation is infeasible with on_infeasible: error, the state
+goes NaN, the process is interrupted) still writes all three, and the metrics
+say what happened.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import numpy as np
+
+from harness import metrics as metrics_mod
+from harness.build import Setup, build
+from harness.result import RunArrays, save_arrays
+from harness.scenario import Scenario, to_yaml
+from models.belief import Belief
+from models.errors import EstimatorError, RiccatiInfeasible, ScenarioError, UnimotoError
+
+# Position error [m] beyond which a run is called diverged.
+DIVERGED_POSITION_M = 100.0
+
+
+@dataclass
+class StopFlag:
+    """Set by a signal handler; the loop checks it once per control step."""
+
+    signum: int | None = None
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.signum = signum
+
+
+@dataclass
+class Outcome:
+    metrics: dict[str, Any]
+    json_path: Path
+    rrd_path: Path
+    npz_path: Path
+    arrays: RunArrays = field(repr=False)
+
+
+def _tmp(path: Path) -> Path:
+    return path.with_name(f".{path.name}.part")
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    tmp = _tmp(path)
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _write_npz_atomic(path: Path, arrays: RunArrays) -> None:
+    tmp = _tmp(path)
+    try:
+        save_arrays(tmp, arrays)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _observability_warning(
+    setup: Setup, x: np.ndarray, u: np.ndarray
+) -> tuple[int, tuple[str, ...]]:
+    from estimators.observability import unobservable_states
+
+    assert setup.sensors is not None
+    A, _ = setup.model.jacobians(x, u)
+    C = np.eye(setup.model.n)[setup.sensors.idx]
+    missing = unobservable_states(A, C, setup.model.state_names)
+    return setup.model.n - len(missing), missing
+
+
+def simulate(
+    scn: Scenario, setup: Setup, *, stop: StopFlag | None = None, progress: bool = False
+) -> tuple[RunArrays, str, str, dict[str, Any]]:
+    """Run the loop. Returns (arrays, status, message, extra metrics)."""
+    model, plant, ref, ctrl = setup.model, setup.plant, setup.reference, setup.controller
+    dt = 1.0 / scn.controller.rate_hz
+    n_steps = int(round(scn.duration / dt))
+    est = setup.estimator
+    n_bodies = len(plant.body_names)
+    arrays = RunArrays.allocate(
+        n_steps,
+        model.state_names,
+        model.input_names,
+        with_estimate=est is not None,
+        n_bodies=n_bodies,
+    )
+    arrays.body_names = plant.body_names
+    arrays.geoms = plant.geoms
+
+    seeds = np.random.SeedSequence(scn.seed).spawn(2)
+    rng_sensors = np.random.default_rng(seeds[0])
+    rng_disturbance = np.random.default_rng(seeds[1])
+    input_noise = scn.disturbance.input_noise_std
+
+    x_ref0 = np.asarray(ref.state(0.0), dtype=np.float64)
+    u0 = np.asarray(ref.input(0.0), dtype=np.float64)
+    x0 = x_ref0.copy()
+    for name, off in scn.initial_error.items():
+        x0[model.index(name)] += off
+    plant.reset(x0, u0)
+    ctrl.reset(u0)
+    if est is not None:
+        est.reset(x_ref0, np.eye(model.n) * scn.estimator.initial_std**2)
+
+    status, message = "ok", ""
+    extra: dict[str, Any] = {}
+    obs_rank_min = model.n
+    unobservable: set[str] = set()
+    u_prev = u0
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_steps, unit="step", desc=scn.name or "run", leave=False)
+    count = 0
+    wall0 = time.perf_counter()
+    try:
+        for k in range(n_steps + 1):
+            t = k * dt
+            x = plant.state()
+            arrays.t[k] = t
+            arrays.x[k] = x
+            arrays.x_ref[k] = ref.state(t)
+            arrays.u_ref[k] = ref.input(t)
+            arrays.vel[k] = plant.planar_velocity()
+            poses = plant.body_poses()
+            if poses is not None and arrays.body_pos is not None and arrays.body_quat is not None:
+                arrays.body_pos[k], arrays.body_quat[k] = poses
+            count = k + 1
+            why = plant.failure()
+            if why is not None:
+                status = "diverged" if "finite" in why else "fell"
+                message = f"{why} at t = {t:.3f} s"
+                extra["failed_at_s"] = t
+                break
+            pos_err = np.hypot(*(x[:2] - arrays.x_ref[k][:2]))
+            if not pos_err < DIVERGED_POSITION_M:
+                status, message = "diverged", f"position error {pos_err:.3g} m at t = {t:.3f} s"
+                extra["failed_at_s"] = t
+                break
+            if stop is not None and stop.signum is not None:
+                status = "interrupted"
+                message = f"stopped by signal {stop.signum} at t = {t:.3f} s"
+                break
+            if k == n_steps:
+                break
+            if est is not None:
+                assert setup.sensors is not None
+                z, idx = setup.sensors.measure(x, k, rng_sensors)
+                belief = est.update(z, idx)
+                arrays.x_hat[k] = belief.x  # type: ignore[index]
+                if belief.velocity is not None:
+                    arrays.vel_hat[k] = belief.velocity  # type: ignore[index]
+                rank, missing = _observability_warning(setup, belief.x, u_prev)
+                obs_rank_min = min(obs_rank_min, rank)
+                unobservable.update(missing)
+            else:
+                belief = Belief.exact(x, velocity=arrays.vel[k])
+            u = np.asarray(ctrl(t, belief, ref), dtype=np.float64)
+            info = ctrl.info
+            arrays.rho_used[k] = info.rho_used
+            arrays.solve_us[k] = info.solve_us
+            arrays.feasible[k] = info.feasible
+            arrays.singular[k] = info.singular
+            if not np.all(np.isfinite(u)):
+                status, message = (
+                    "diverged",
+                    f"controller returned a non-finite input at t = {t:.3f} s",
+                )
+                extra["failed_at_s"] = t
+                break
+            arrays.u[k] = u
+            u_applied = u
+            if input_noise is not None:
+                u_applied = u + rng_disturbance.standard_normal(model.m) * np.asarray(input_noise)
+            plant.advance(u_applied, dt)
+            if est is not None:
+                est.predict(u, dt)
+            u_prev = u
+            if bar is not None:
+                bar.update(1)
+    except RiccatiInfeasible as exc:
+        status, message = "infeasible", f"{exc} at t = {count and arrays.t[count - 1]:.3f} s"
+        extra["failed_at_s"] = float(arrays.t[count - 1]) if count else 0.0
+    except (FloatingPointError, np.linalg.LinAlgError) as exc:
+        status, message = "diverged", f"{type(exc).__name__}: {exc}"
+    finally:
+        if bar is not None:
+            bar.close()
+    extra["loop_wall_s"] = time.perf_counter() - wall0
+    # The last sample carries the state only; its input is held from the step before.
+    if count and not np.all(np.isfinite(arrays.u[count - 1])):
+        arrays.u[count - 1] = arrays.u[count - 2] if count > 1 else arrays.u_ref[count - 1]
+    if est is not None and count:
+        b = est.belief
+        if not np.all(np.isfinite(arrays.x_hat[count - 1])):  # type: ignore[index]
+            arrays.x_hat[count - 1] = b.x  # type: ignore[index]
+            if b.velocity is not None:
+                arrays.vel_hat[count - 1] = b.velocity  # type: ignore[index]
+    if est is not None:
+        extra["observability"] = {
+            "rank_min": int(obs_rank_min),
+            "unobservable": sorted(unobservable, key=model.state_names.index),
+        }
+    singular = getattr(ctrl, "singular_events", None)
+    if callable(singular):
+        extra["singular_events"] = int(singular())
+    return arrays.trimmed(count), status, message, extra
+
+
+def run(
+    *,
+    scenario: Scenario,
+    out_dir: Path,
+    stop: StopFlag | None = None,
+    progress: bool = False,
+    source: str = "",
+) -> Outcome:
+    """Build, simulate and write the outputs of one scenario.
+
+    A scenario that validates but cannot be built (bad waypoints, an estimator
+    that refuses its settings) raises ScenarioError naming `source`, before any
+    output is written.
+    """
+    from harness.record import write_recording
+
+    name = scenario.name or "run"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    json_path = out_dir / f"{name}.json"
+    rrd_path = out_dir / f"{name}.rrd"
+    npz_path = out_dir / f"{name}.npz"
+    wall0 = time.perf_counter()
+    try:
+        setup = build(scenario)
+    except (ValueError, EstimatorError) as exc:
+        raise ScenarioError(f"{source or name}: {exc}") from None
+    old_err = np.seterr(all="ignore")
+    try:
+        arrays, status, message, extra = simulate(scenario, setup, stop=stop, progress=progress)
+    finally:
+        np.seterr(**old_err)
+    m = metrics_mod.tracking_metrics(setup.model, arrays, duration=scenario.duration)
+    warnings: list[str] = []
+    obs = extra.get("observability")
+    if obs and obs["unobservable"]:
+        names = ", ".join(obs["unobservable"])
+        chans = ", ".join(scenario.estimator.measure)
+        warnings.append(
+            f"unobservable with measured channels [{chans}]: {names} "
+            "(the observability matrix of the linearized model is rank deficient)"
+        )
+    metrics: dict[str, Any] = {
+        "scenario": name,
+        "vehicle": scenario.vehicle,
+        "plant": scenario.plant.kind,
+        "controller": scenario.controller.kind,
+        "estimator": scenario.estimator.kind,
+        "seed": scenario.seed,
+        "status": status,
+        "message": message,
+        "sim_time_s": float(arrays.t[-1]) if len(arrays.t) else 0.0,
+        "wall_time_s": None,
+        **m,
+        "riccati": metrics_mod.riccati_metrics(arrays),
+        **{k: v for k, v in extra.items() if k != "loop_wall_s"},
+        "warnings": warnings,
+        "recording": str(rrd_path),
+        "arrays": str(npz_path),
+    }
+    loop_wall = extra["loop_wall_s"]
+    rec_s = write_recording(
+        rrd_path, arrays, scenario_yaml=to_yaml(scenario), metrics=metrics_mod.clean(metrics)
+    )
+    _write_npz_atomic(npz_path, arrays)
+    metrics["wall_time_s"] = time.perf_counter() - wall0
+    metrics["timing"] = {"loop_s": loop_wall, "recording_s": rec_s}
+    metrics = metrics_mod.clean(metrics)
+    _write_text_atomic(json_path, json.dumps(metrics, indent=2) + "\n")
+    return Outcome(metrics, json_path, rrd_path, npz_path, arrays)
+
+
+def install_signal_handlers() -> StopFlag:
+    """SIGINT/SIGTERM stop the loop at the next step; outputs are still written."""
+    flag = StopFlag()
+    signal.signal(signal.SIGINT, flag)
+    signal.signal(signal.SIGTERM, flag)
+    return flag
+
+
+def exit_code(status: str, stop: StopFlag | None) -> int:
+    if status == "interrupted" and stop is not None and stop.signum is not None:
+        return 128 + stop.signum
+    return 0 if status == "ok" else 1
+
+
+__all__ = ["run", "simulate", "install_signal_handlers", "exit_code", "StopFlag", "UnimotoError"]
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit("use: python -m harness run SCENARIO.yaml")

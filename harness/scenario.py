@@ -1,0 +1,288 @@
+"""The scenario: one typed tree (pydantic v2) describing a run, loaded from YAML.
+
+Every key is documented here; an unknown key, a wrong type or an out-of-range
+value is a `ScenarioError` whose one-line message names the file and the field.
+`--set dotted.key=value` overrides are parsed as YAML and applied to the raw
+tree before validation, so they are validated exactly like the file.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from models import motorcycle, unicycle
+from models.errors import ScenarioError
+
+UNICYCLE_PATHS = ("circle", "eight", "curve", "parking", "waypoints")
+MOTORCYCLE_PATHS = ("lane_change", "circle", "slalom", "overtake", "waypoints")
+STATE_NAMES = {"unicycle": unicycle.STATE_NAMES, "motorcycle": motorcycle.STATE_NAMES}
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class PlantConfig(_Strict):
+    kind: Literal["mujoco", "model"] = "mujoco"
+    """mujoco: the MJCF vehicle; model: the paper's model integrated by RK4."""
+    timestep: float = Field(0.001, gt=0.0, le=0.01)
+    """Physics step [s]."""
+    mass_scale: float = Field(1.0, gt=0.0, le=10.0)
+    """True mass / nominal mass (Table 7.4: 1.3 = +30 %). The controller keeps the nominal model."""
+    trail: float = Field(0.0, ge=-0.3, le=0.3)
+    """Motorcycle only: mechanical trail of the front fork [m]."""
+    head_angle: float = Field(0.0, ge=0.0, le=0.6)
+    """Motorcycle only: steering axis tilt from vertical [rad]."""
+
+
+class ReferenceConfig(_Strict):
+    path: str = "circle"
+    """unicycle: circle | eight | curve | parking | waypoints;
+    motorcycle: lane_change | circle | slalom | overtake | waypoints."""
+    speed: float = Field(1.0, gt=0.0, le=40.0)
+    """Nominal speed along the path [m/s]."""
+    size: float | None = Field(None, gt=0.0)
+    """Characteristic size [m] (circle radius, eight half-width, ...); None: the path's default."""
+    waypoints: list[tuple[float, float]] | None = None
+    """With path: waypoints, the [x, y] points [m] smoothed into a C2 curve."""
+
+    @model_validator(mode="after")
+    def _waypoints_given(self) -> ReferenceConfig:
+        if self.path == "waypoints" and (self.waypoints is None or len(self.waypoints) < 2):
+            raise ValueError("path 'waypoints' needs reference.waypoints with at least 2 points")
+        return self
+
+
+class ControllerConfig(_Strict):
+    kind: Literal["hinf", "flatness", "lqr", "none"] = "hinf"
+    """hinf: nonlinear H-infinity (Sect. 7.2.4); flatness: Sect. 7.3.2; lqr: rho -> infinity;
+    none: no feedback, inputs held at the reference's feedforward."""
+    rate_hz: float = Field(100.0, gt=0.0, le=10000.0)
+    r: float = Field(0.1, gt=0.0)
+    """Input weight r of eq. 7.15."""
+    rho: float = Field(10.0, gt=0.0)
+    """Attenuation level rho of eq. 7.15."""
+    q: list[float] | None = None
+    """Diagonal of Q in the model's state order; None: the vehicle's default."""
+    feedforward: bool = True
+    """False: the literal law u = -(1/r) B'P e of eq. 7.27 (no reference feedforward)."""
+    on_infeasible: Literal["error", "hold", "raise_rho"] = "raise_rho"
+    rho_margin: float = Field(1.5, ge=1.0)
+    """raise_rho uses the smallest feasible rho times this margin."""
+    solver: Literal["fast", "scipy"] = "fast"
+    poles: tuple[float, float] = (-2.0, -3.0)
+    """Flatness only: closed-loop poles of each double integrator (eq. 7.55) [1/s]."""
+    xi_min: float = Field(0.1, gt=0.0)
+    """Flatness only: smallest |xi| [m/s] before the singularity guard clamps it."""
+
+    @model_validator(mode="after")
+    def _check(self) -> ControllerConfig:
+        if self.q is not None and any(not (v > 0.0 and math.isfinite(v)) for v in self.q):
+            raise ValueError("controller.q entries must be positive and finite")
+        if any(p >= 0.0 for p in self.poles):
+            raise ValueError("controller.poles must be negative")
+        return self
+
+
+class EstimatorConfig(_Strict):
+    kind: Literal["none", "ekf", "dkf", "hinf", "ukf"] = "none"
+    """none: the controller sees the true state."""
+    measure: list[str] = Field(default_factory=lambda: ["x", "y"])
+    """Measured channels, by the model's state names."""
+    noise_std: list[float] = Field(default_factory=lambda: [0.02, 0.02])
+    """Standard deviation of each measured channel, in the channel's unit."""
+    rate_hz: list[float] | None = None
+    """Sample rate of each channel [Hz]; None: every control step."""
+    process_var: float = Field(1e-3, gt=0.0)
+    """Process noise variance per second of each state (the seed suggests 1e-3)."""
+    theta: float = Field(0.0, ge=0.0)
+    """H-infinity Kalman filter only: the theta of eq. 7.115."""
+    initial_std: float = Field(0.5, gt=0.0)
+    """Initial standard deviation of every state of the estimate."""
+
+    @model_validator(mode="after")
+    def _check(self) -> EstimatorConfig:
+        if len(self.noise_std) != len(self.measure):
+            raise ValueError(
+                f"estimator.noise_std has {len(self.noise_std)} entries "
+                f"for {len(self.measure)} measured channels"
+            )
+        if any(not (s > 0.0) for s in self.noise_std):
+            raise ValueError("estimator.noise_std entries must be positive")
+        if self.rate_hz is not None:
+            if len(self.rate_hz) != len(self.measure):
+                raise ValueError("estimator.rate_hz needs one rate per measured channel")
+            if any(not (r > 0.0) for r in self.rate_hz):
+                raise ValueError("estimator.rate_hz entries must be positive")
+        if len(set(self.measure)) != len(self.measure):
+            raise ValueError("estimator.measure lists a channel twice")
+        return self
+
+
+class DisturbanceConfig(_Strict):
+    """External disturbances of the true plant (the seed's Table 7.2)."""
+
+    input_noise_std: list[float] | None = None
+    """Per-input standard deviation of white noise added to the applied input (seeded)."""
+
+
+class Scenario(_Strict):
+    name: str | None = None
+    """Run name (output file stem); None: the file's stem."""
+    vehicle: Literal["unicycle", "motorcycle"] = "unicycle"
+    duration: float = Field(40.0, gt=0.0, le=3600.0)
+    """Simulated seconds."""
+    seed: int = Field(0, ge=0)
+    """The only source of randomness."""
+    plant: PlantConfig = PlantConfig()
+    reference: ReferenceConfig = ReferenceConfig()
+    initial_error: dict[str, float] = Field(default_factory=dict)
+    """Offset of the true start from the reference, by state name."""
+    controller: ControllerConfig = ControllerConfig()
+    estimator: EstimatorConfig = EstimatorConfig()
+    disturbance: DisturbanceConfig = DisturbanceConfig()
+
+    @model_validator(mode="after")
+    def _cross_check(self) -> Scenario:
+        names = STATE_NAMES[self.vehicle]
+        paths = UNICYCLE_PATHS if self.vehicle == "unicycle" else MOTORCYCLE_PATHS
+        if self.reference.path not in paths:
+            raise ValueError(
+                f"reference.path {self.reference.path!r} is not a {self.vehicle} path "
+                f"(one of {', '.join(paths)})"
+            )
+        for key in self.initial_error:
+            if key not in names:
+                raise ValueError(f"initial_error.{key} is not a {self.vehicle} state ({names})")
+        for ch in self.estimator.measure:
+            if ch not in names:
+                raise ValueError(
+                    f"estimator.measure: {ch!r} is not a {self.vehicle} state ({', '.join(names)})"
+                )
+        if self.controller.q is not None and len(self.controller.q) != len(names):
+            raise ValueError(
+                f"controller.q has {len(self.controller.q)} entries, "
+                f"the {self.vehicle} has {len(names)} states"
+            )
+        n_in = 2
+        noise = self.disturbance.input_noise_std
+        if noise is not None and len(noise) != n_in:
+            raise ValueError(f"disturbance.input_noise_std needs {n_in} entries")
+        if self.controller.kind == "flatness" and self.vehicle != "unicycle":
+            raise ValueError("controller.kind flatness is defined for the unicycle only")
+        if self.controller.kind == "flatness" and self.reference.path == "parking":
+            raise ValueError(
+                "controller.kind flatness cannot drive path 'parking': the manoeuvre stops, "
+                "where the flat compensator is singular (xi = 0); use hinf or lqr"
+            )
+        if self.estimator.kind == "dkf" and self.vehicle != "unicycle":
+            raise ValueError("estimator.kind dkf is defined for the unicycle only")
+        steps = self.duration * self.controller.rate_hz
+        if steps > 2_000_000:
+            raise ValueError("duration * controller.rate_hz exceeds 2e6 control steps")
+        if 1.0 / self.controller.rate_hz < self.plant.timestep * (1 - 1e-9):
+            raise ValueError("controller.rate_hz is faster than the physics step plant.timestep")
+        return self
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return STATE_NAMES[self.vehicle]
+
+
+def _fmt_loc(loc: tuple[Any, ...]) -> str:
+    return ".".join(str(p) for p in loc if p not in ("function-after",))
+
+
+def _one_line(err: ValidationError) -> str:
+    first = err.errors()[0]
+    loc = _fmt_loc(tuple(first.get("loc", ())))
+    msg = str(first.get("msg", "invalid")).removeprefix("Value error, ")
+    if first.get("type") == "extra_forbidden":
+        msg = "unknown key"
+    more = len(err.errors()) - 1
+    tail = f" (and {more} more error{'s' if more > 1 else ''})" if more else ""
+    return f"{loc}: {msg}{tail}" if loc else f"{msg}{tail}"
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """'controller.rho=20' -> (['controller', 'rho'], 20); the value is parsed as YAML."""
+    if "=" not in text:
+        raise ScenarioError(f"--set {text!r}: expected KEY=VALUE")
+    key, raw = text.split("=", 1)
+    parts = key.strip().split(".")
+    if not all(parts):
+        raise ScenarioError(f"--set {text!r}: empty key")
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"--set {key}: value is not valid YAML ({exc})") from None
+    return parts, value
+
+
+def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply dotted-key overrides to a raw scenario tree (a copy)."""
+    import copy
+
+    tree = copy.deepcopy(raw)
+    for text in overrides:
+        parts, value = parse_override(text)
+        node: Any = tree
+        for p in parts[:-1]:
+            if not isinstance(node, dict):
+                raise ScenarioError(f"--set {'.'.join(parts)}: {p} is not a mapping")
+            node = node.setdefault(p, {})
+        if not isinstance(node, dict):
+            raise ScenarioError(f"--set {'.'.join(parts)}: parent is not a mapping")
+        node[parts[-1]] = value
+    return tree
+
+
+def validate(raw: Any, *, source: str) -> Scenario:
+    """Validate a raw tree; errors become one-line ScenarioErrors naming `source` and the field."""
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{source}: the scenario must be a YAML mapping")
+    try:
+        return Scenario.model_validate(raw)
+    except ValidationError as err:
+        raise ScenarioError(f"{source}: {_one_line(err)}") from None
+
+
+def read_raw(path: Path) -> dict[str, Any]:
+    """The raw YAML tree of a scenario file."""
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: file not found") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ScenarioError(f"{path}: not valid YAML{where}") from None
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{path}: the scenario must be a YAML mapping")
+    return raw
+
+
+def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
+    """Load, override and validate a scenario file; the name defaults to the file's stem."""
+    path = Path(path)
+    raw = apply_overrides(read_raw(path), overrides or [])
+    scn = validate(raw, source=str(path))
+    if scn.name is None:
+        scn = scn.model_copy(update={"name": path.stem})
+    return scn
+
+
+def to_yaml(scn: Scenario) -> str:
+    """The resolved scenario as YAML (recorded with the run)."""
+    return yaml.safe_dump(scn.model_dump(mode="json"), sort_keys=False)
