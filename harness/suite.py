@@ -1,0 +1,240 @@
+"""The regression suite: run scenarios, compare their RMSE with a JSON baseline.
+
+Baseline file (float64 figures, never .rrd):
+
+    {
+      "tolerance": {"rtol": 0.1, "atol": 1e-05},
+      "scenarios": {
+        "unicycle_circle": {
+          "status": "ok",
+          "rmse": {"x": ..., "y": ..., "theta": ...},
+          "estimation_rmse": {...},                      # when an estimator runs
+          "tolerance": {"rtol": 0.2, "per_state": {"theta": {"atol": 1e-4}}}   # optional
+        }
+      }
+    }
+
+A figure regresses when it exceeds baseline * (1 + rtol) + atol; a status that
+differs from the baseline's is a regression too, and so is a scenario with no
+baseline entry. Only `--update` rewrites the file (keeping hand-set tolerances).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from models.errors import ScenarioError
+
+DEFAULT_RTOL = 0.10
+DEFAULT_ATOL = 1e-5
+COMPARED = ("rmse", "estimation_rmse")
+
+
+def find_scenarios(paths: Iterable[Path]) -> list[Path]:
+    """Scenario files: the given files, and the *.yaml directly inside given folders."""
+    found: list[Path] = []
+    for p in paths:
+        if p.is_dir():
+            found.extend(sorted(p.glob("*.yaml")))
+        elif p.is_file():
+            found.append(p)
+        else:
+            raise ScenarioError(f"{p}: no such file or folder")
+    return found
+
+
+def run_one(path: str, out_dir: str) -> dict[str, Any]:
+    """Run one scenario file (in a worker process); never raises for a bad scenario."""
+    from harness.run import run
+    from harness.scenario import load
+
+    try:
+        scn = load(path)
+        return run(scenario=scn, out_dir=Path(out_dir), source=path).metrics
+    except ScenarioError as exc:
+        return {"scenario": Path(path).stem, "status": "error", "message": str(exc)}
+
+
+@dataclass(frozen=True)
+class Finding:
+    scenario: str
+    kind: str  # "rmse" | "estimation_rmse" | "status" | "missing"
+    key: str
+    value: float | str | None
+    baseline: float | str | None
+    limit: float | None
+
+    def line(self) -> str:
+        if self.kind == "status":
+            return f"{self.scenario}: status {self.value} (baseline {self.baseline})"
+        if self.kind == "missing":
+            return f"{self.scenario}: no baseline entry (run `unimoto suite --update`)"
+        return (
+            f"{self.scenario}: {self.kind}.{self.key} = {_num(self.value)} exceeds "
+            f"{_num(self.limit)} (baseline {_num(self.baseline)})"
+        )
+
+
+def _num(v: Any) -> str:
+    return "-" if v is None else f"{v:.4e}" if isinstance(v, float) else str(v)
+
+
+def _tolerance(base: dict[str, Any], entry: dict[str, Any], state: str) -> tuple[float, float]:
+    glob = base.get("tolerance", {})
+    rtol = float(glob.get("rtol", DEFAULT_RTOL))
+    atol = float(glob.get("atol", DEFAULT_ATOL))
+    tol = entry.get("tolerance", {})
+    rtol = float(tol.get("rtol", rtol))
+    atol = float(tol.get("atol", atol))
+    per = tol.get("per_state", {}).get(state, {})
+    return float(per.get("rtol", rtol)), float(per.get("atol", atol))
+
+
+def compare(results: dict[str, dict[str, Any]], base: dict[str, Any]) -> list[Finding]:
+    """Every regression of `results` against the baseline tree."""
+    findings: list[Finding] = []
+    entries = base.get("scenarios", {})
+    for name, m in sorted(results.items()):
+        entry = entries.get(name)
+        if entry is None:
+            findings.append(Finding(name, "missing", "", None, None, None))
+            continue
+        if m.get("status") != entry.get("status"):
+            findings.append(Finding(name, "status", "", m.get("status"), entry.get("status"), None))
+        for kind in COMPARED:
+            for state, ref in (entry.get(kind) or {}).items():
+                if ref is None:
+                    continue
+                value = (m.get(kind) or {}).get(state)
+                rtol, atol = _tolerance(base, entry, state)
+                limit = float(ref) * (1.0 + rtol) + atol
+                if value is None or not math.isfinite(value) or value > limit:
+                    findings.append(Finding(name, kind, state, value, float(ref), limit))
+    return findings
+
+
+def updated_baseline(results: dict[str, dict[str, Any]], base: dict[str, Any]) -> dict[str, Any]:
+    """The baseline with the entries of `results` rewritten (others kept as they were),
+    keeping global and per-scenario tolerances."""
+    old = base.get("scenarios", {})
+    out: dict[str, Any] = {
+        "tolerance": base.get("tolerance", {"rtol": DEFAULT_RTOL, "atol": DEFAULT_ATOL}),
+        "scenarios": dict(old),
+    }
+    for name, m in sorted(results.items()):
+        entry: dict[str, Any] = {"status": m.get("status")}
+        for kind in COMPARED:
+            if kind in m:
+                entry[kind] = m[kind]
+        if "tolerance" in old.get(name, {}):
+            entry["tolerance"] = old[name]["tolerance"]
+        out["scenarios"][name] = entry
+    out["scenarios"] = dict(sorted(out["scenarios"].items()))
+    return out
+
+
+def read_baseline(path: Path, *, required: bool) -> dict[str, Any]:
+    if not path.exists():
+        if required:
+            raise ScenarioError(f"{path}: baseline file not found (create it with --update)")
+        return {}
+    try:
+        tree = json.loads(path.read_text())
+    except ValueError as exc:
+        raise ScenarioError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(tree, dict) or not isinstance(tree.get("scenarios", {}), dict):
+        raise ScenarioError(f"{path}: scenarios: expected a mapping of scenario names")
+    return tree
+
+
+def print_table(results: dict[str, dict[str, Any]], base: dict[str, Any]) -> None:
+    entries = base.get("scenarios", {})
+    rows = [("scenario", "status", "figure", "value", "baseline", "change")]
+    for name, m in sorted(results.items()):
+        entry = entries.get(name, {})
+        first = True
+        for kind in COMPARED:
+            for state, value in (m.get(kind) or {}).items():
+                ref = (entry.get(kind) or {}).get(state)
+                change = "-"
+                if ref and value is not None:
+                    change = f"{100.0 * (value - ref) / ref:+.1f}%"
+                label = state if kind == "rmse" else f"est.{state}"
+                rows.append(
+                    (
+                        name if first else "",
+                        str(m.get("status")) if first else "",
+                        label,
+                        _num(value),
+                        _num(ref),
+                        change,
+                    )
+                )
+                first = False
+        if first:
+            rows.append((name, str(m.get("status")), "-", "-", "-", str(m.get("message", ""))))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    for r in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
+
+
+def run_suite(
+    *,
+    paths: list[Path],
+    baseline: Path,
+    update: bool,
+    jobs: int,
+    out_dir: Path,
+    progress: bool,
+) -> int:
+    files = find_scenarios(paths)
+    if not files:
+        raise ScenarioError(f"{', '.join(map(str, paths))}: no scenario files found")
+    base = read_baseline(baseline, required=not update)
+    results: dict[str, dict[str, Any]] = {}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(files), unit="scenario", leave=False)
+    if jobs <= 1:
+        for f in files:
+            m = run_one(str(f), str(out_dir))
+            results[m["scenario"]] = m
+            if bar is not None:
+                bar.update(1)
+    else:
+        ctx = get_context("spawn")
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+            futures = [pool.submit(run_one, str(f), str(out_dir)) for f in files]
+            for fut in as_completed(futures):
+                m = fut.result()
+                results[m["scenario"]] = m
+                if bar is not None:
+                    bar.update(1)
+    if bar is not None:
+        bar.close()
+    print_table(results, base)
+    if update:
+        new = updated_baseline(results, base)
+        tmp = baseline.with_name(f".{baseline.name}.part")
+        tmp.write_text(json.dumps(new, indent=2, sort_keys=False) + "\n")
+        os.replace(tmp, baseline)
+        print(f"baseline written: {baseline} ({len(results)} scenarios)")
+        return 0
+    findings = compare(results, base)
+    for f in findings:
+        print(f"REGRESSION {f.line()}")
+    print(
+        f"{len(results)} scenarios, {len(findings)} regression"
+        f"{'' if len(findings) == 1 else 's'} against {baseline}"
+    )
+    return 1 if findings else 0
