@@ -1,0 +1,10 @@
+# Fig. 7.4: the parallel-parking manoeuvre (forward, stop, reverse into the slot, stop)
+# under H-infinity control on the MuJoCo robot. At the stops (v = 0) the linearized
+# model loses stabilizability; on_infeasible: hold keeps the last gain there.
+vehicle: unicycle
+duration: 30.0
+seed: 0
+plant: {kind: mujoco, timestep: 0.001}
+reference: {path: parking, speed: 0.5}
+initial_error: {x: 0.05, y: -0.05, theta: 0.05}
+controller: {kind: hinf, rate_hz: 100, r: 0.1, rho: 10.0, q: [10, 10, 10], on_infeasible: hold}

@@ -1,0 +1,50 @@
+"""The regression rule of the suite: baseline * (1 + rtol) + atol, statuses, missing entries."""
+
+from __future__ import annotations
+
+from harness.suite import compare, updated_baseline
+
+BASE = {
+    "tolerance": {"rtol": 0.1, "atol": 1e-5},
+    "scenarios": {
+        "a": {"status": "ok", "rmse": {"x": 1e-3, "y": 2e-3}},
+        "b": {
+            "status": "ok",
+            "rmse": {"x": 1e-3},
+            "tolerance": {"rtol": 0.5, "per_state": {"x": {"atol": 0.0}}},
+        },
+    },
+}
+
+
+def run(x: float, y: float = 2e-3, status: str = "ok") -> dict:
+    return {"status": status, "rmse": {"x": x, "y": y}}
+
+
+def test_within_tolerance_passes_and_20_percent_worse_fails() -> None:
+    assert compare({"a": run(1.0e-3 * 1.1 + 0.9e-5)}, BASE) == []
+    worse = compare({"a": run(1.2e-3)}, BASE)
+    assert [(f.scenario, f.kind, f.key) for f in worse] == [("a", "rmse", "x")]
+    assert abs(worse[0].limit - (1e-3 * 1.1 + 1e-5)) < 1e-18
+    assert "a: rmse.x = 1.2000e-03 exceeds" in worse[0].line()
+
+
+def test_per_scenario_and_per_state_tolerances() -> None:
+    assert compare({"b": run(1.49e-3)}, BASE) == []
+    assert len(compare({"b": run(1.51e-3)}, BASE)) == 1
+
+
+def test_status_change_missing_entry_and_nan_are_regressions() -> None:
+    kinds = {f.kind for f in compare({"a": run(1e-3, status="fell")}, BASE)}
+    assert kinds == {"status"}
+    assert compare({"new": run(1e-3)}, BASE)[0].kind == "missing"
+    assert compare({"a": run(float("nan"))}, BASE)[0].key == "x"
+    assert compare({"a": {"status": "ok", "rmse": {"y": 1e-3}}}, BASE)[0].key == "x"
+
+
+def test_update_keeps_tolerances_and_other_entries() -> None:
+    new = updated_baseline({"b": run(5e-4)}, BASE)
+    assert new["scenarios"]["b"]["rmse"] == {"x": 5e-4, "y": 2e-3}
+    assert new["scenarios"]["b"]["tolerance"] == BASE["scenarios"]["b"]["tolerance"]
+    assert new["scenarios"]["a"] == BASE["scenarios"]["a"]
+    assert compare({"b": run(5e-4)}, new) == []
