@@ -1,0 +1,323 @@
+"""Sweeps: the cartesian product of grids times N seeds of one scenario.
+
+Each run is a normal run (its own .json, .npz and .rrd under the sweep's folder).
+The result is a table, one row per grid cell: mean and standard deviation of
+each RMSE over the seeds, and the failure rate (runs whose status is not ok).
+It is printed, and written as CSV and JSON. A failing run is recorded and the
+sweep goes on. Results are sorted by cell and seed before aggregation, so the
+table does not depend on the backend or on the number of jobs.
+
+Backends: `local` (a process pool; each worker keeps its compiled MuJoCo model
+between runs) and `ray` (Ray tasks on an existing cluster or a local one; the
+optional extra `pip install 'unimoto[ray]'`).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import json
+import math
+import os
+import re
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from models.errors import ScenarioError
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One grid cell: the overrides that define it, in grid order."""
+
+    overrides: tuple[tuple[str, Any], ...]
+
+    @property
+    def label(self) -> str:
+        return ",".join(f"{k}={_short(v)}" for k, v in self.overrides) or "base"
+
+
+@dataclass(frozen=True)
+class Job:
+    cell: int
+    seed: int
+    name: str
+    overrides: tuple[str, ...]
+
+
+def _short(v: Any) -> str:
+    return json.dumps(v, separators=(",", ":")) if isinstance(v, list | dict) else str(v)
+
+
+def split_values(text: str) -> list[str]:
+    """Split 'a,b,[1,2],c' on the commas that are outside brackets."""
+    out, depth, cur = [], 0, ""
+    for ch in text:
+        if ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        if ch == "," and depth == 0:
+            out.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    out.append(cur)
+    return [v.strip() for v in out if v.strip()]
+
+
+def parse_grid(text: str) -> tuple[str, list[Any]]:
+    """'plant.mass_scale=1.0,1.1' -> ('plant.mass_scale', [1.0, 1.1])."""
+    if "=" not in text:
+        raise ScenarioError(f"--grid {text!r}: expected KEY=V1,V2,...")
+    key, raw = text.split("=", 1)
+    values = []
+    for v in split_values(raw):
+        try:
+            values.append(yaml.safe_load(v))
+        except yaml.YAMLError:
+            raise ScenarioError(f"--grid {key}: value {v!r} is not valid YAML") from None
+    if not key.strip() or not values:
+        raise ScenarioError(f"--grid {text!r}: needs a key and at least one value")
+    return key.strip(), values
+
+
+def make_cells(grids: list[str]) -> list[Cell]:
+    parsed = [parse_grid(g) for g in grids]
+    keys = [k for k, _ in parsed]
+    if len(set(keys)) != len(keys):
+        raise ScenarioError("--grid: a key is given twice")
+    return [
+        Cell(tuple(zip(keys, combo, strict=True)))
+        for combo in itertools.product(*(vals for _, vals in parsed))
+    ]
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.=-]+", "_", text).strip("_")[:120]
+
+
+def make_jobs(base_name: str, base_seed: int, cells: list[Cell], seeds: int) -> list[Job]:
+    jobs = []
+    for ci, cell in enumerate(cells):
+        for s in range(seeds):
+            seed = base_seed + s
+            name = _slug(f"{base_name}__{cell.label}__seed={seed}")
+            ov = tuple(f"{k}={_short(v)}" for k, v in cell.overrides)
+            jobs.append(Job(ci, seed, name, (*ov, f"seed={seed}", f"name={name}")))
+    return jobs
+
+
+def run_job(scenario: str, overrides: tuple[str, ...], out_dir: str) -> dict[str, Any]:
+    """One run of a sweep (in a worker); a failure of any kind is returned, not raised."""
+    from harness.run import run
+    from harness.scenario import load
+
+    try:
+        scn = load(scenario, list(overrides))
+        return run(scenario=scn, out_dir=Path(out_dir), source=scenario).metrics
+    except Exception as exc:  # a cell that cannot run is a failed cell, not a failed sweep
+        return {"status": "error", "message": f"{type(exc).__name__}: {exc}"}
+
+
+def aggregate(
+    cells: list[Cell], jobs: list[Job], results: list[dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """Rows of the table: per cell, mean/std of each RMSE over its seeds and the failure rate."""
+    rows = []
+    for ci, cell in enumerate(cells):
+        mine = [m for j, m in zip(jobs, results, strict=True) if j.cell == ci]
+        row: dict[str, Any] = {k: v for k, v in cell.overrides}
+        row["runs"] = len(mine)
+        failed = [m for m in mine if m.get("status") != "ok"]
+        row["failure_rate"] = len(failed) / len(mine) if mine else math.nan
+        row["statuses"] = ",".join(sorted({str(m.get("status")) for m in mine}))
+        names: list[str] = []
+        for m in mine:
+            for n in m.get("rmse") or {}:
+                if n not in names:
+                    names.append(n)
+        for n in names:
+            vals = np.array(
+                [m["rmse"][n] for m in mine if m.get("rmse") and m["rmse"].get(n) is not None]
+            )
+            row[f"rmse_{n}_mean"] = float(np.mean(vals)) if len(vals) else None
+            row[f"rmse_{n}_std"] = float(np.std(vals)) if len(vals) else None
+        if failed:
+            row["failures"] = "; ".join(str(m.get("message", "")) for m in failed)[:300]
+        rows.append(row)
+    return rows
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    keys: list[str] = []
+    for r in rows:
+        for k in r:
+            if k not in keys and k != "failures":
+                keys.append(k)
+
+    def cell(v: Any) -> str:
+        if v is None:
+            return "-"
+        if isinstance(v, float):
+            return f"{v:.3e}" if v != 0 and (abs(v) < 1e-2 or abs(v) >= 1e4) else f"{v:.3g}"
+        return str(v)
+
+    table = [keys] + [[cell(r.get(k)) for k in keys] for r in rows]
+    widths = [max(len(row[i]) for row in table) for i in range(len(keys))]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(row, widths, strict=True)) for row in table]
+    return "\n".join(lines)
+
+
+def _run_local(scenario: str, jobs: list[Job], out_dir: str, n: int, bar: Any) -> list[dict]:
+    results: list[dict[str, Any] | None] = [None] * len(jobs)
+    if n <= 1:
+        for i, j in enumerate(jobs):
+            results[i] = run_job(scenario, j.overrides, out_dir)
+            if bar is not None:
+                bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=n, mp_context=get_context("spawn")) as pool:
+            futs = {
+                pool.submit(run_job, scenario, j.overrides, out_dir): i for i, j in enumerate(jobs)
+            }
+            from concurrent.futures import as_completed
+
+            for fut in as_completed(futs):
+                results[futs[fut]] = fut.result()
+                if bar is not None:
+                    bar.update(1)
+    return [r if r is not None else {"status": "error"} for r in results]
+
+
+def _run_ray(
+    scenario: str, jobs: list[Job], out_dir: str, n: int, address: str | None, bar: Any
+) -> list[dict]:
+    try:
+        import ray
+    except ImportError:
+        raise ScenarioError(
+            "--backend ray: Ray is not installed (pip install 'unimoto[ray]')"
+        ) from None
+    started = False
+    if not ray.is_initialized():
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=max(1, n), include_dashboard=False, log_to_driver=False)
+        started = True
+    try:
+        task = ray.remote(num_cpus=1)(run_job)
+        refs = [task.remote(scenario, j.overrides, out_dir) for j in jobs]
+        index = {r: i for i, r in enumerate(refs)}
+        results: list[dict[str, Any] | None] = [None] * len(jobs)
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for r in done:
+                results[index[r]] = ray.get(r)
+                if bar is not None:
+                    bar.update(1)
+        return [r if r is not None else {"status": "error"} for r in results]
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def sweep(
+    *,
+    scenario: Path,
+    grids: list[str],
+    overrides: list[str],
+    seeds: int,
+    jobs: int,
+    backend: str,
+    address: str | None,
+    out_dir: Path,
+    progress: bool = False,
+) -> tuple[list[dict[str, Any]], list[Job], list[dict[str, Any]]]:
+    """Run a sweep; returns (table rows, jobs, per-run metrics in job order)."""
+    from harness.scenario import load
+
+    if seeds < 1:
+        raise ScenarioError("--seeds must be at least 1")
+    base = load(scenario, overrides)  # validates the file and the --set overrides up front
+    cells = make_cells(grids)
+    for c in cells:  # validate every cell before running any
+        load(scenario, [*overrides, *(f"{k}={_short(v)}" for k, v in c.overrides)])
+    job_list = make_jobs(base.name or scenario.stem, base.seed, cells, seeds)
+    job_list = [Job(j.cell, j.seed, j.name, (*overrides, *j.overrides)) for j in job_list]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(job_list), unit="run", leave=False)
+    try:
+        if backend == "ray":
+            results = _run_ray(str(scenario), job_list, str(out_dir), jobs, address, bar)
+        else:
+            results = _run_local(str(scenario), job_list, str(out_dir), jobs, bar)
+    finally:
+        if bar is not None:
+            bar.close()
+    return aggregate(cells, job_list, results), job_list, results
+
+
+def write_table(rows: list[dict[str, Any]], out_dir: Path, stem: str) -> tuple[Path, Path]:
+    keys: list[str] = []
+    for r in rows:
+        for k in r:
+            if k not in keys:
+                keys.append(k)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys)
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: _short(v) if isinstance(v, list | dict) else v for k, v in r.items()})
+    csv_path, json_path = out_dir / f"{stem}.csv", out_dir / f"{stem}.json"
+    for path, text in ((csv_path, buf.getvalue()), (json_path, json.dumps(rows, indent=2) + "\n")):
+        tmp = path.with_name(f".{path.name}.part")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    return csv_path, json_path
+
+
+def run_sweep(
+    *,
+    scenario: Path,
+    grids: list[str],
+    overrides: list[str],
+    seeds: int,
+    jobs: int,
+    backend: str,
+    address: str | None,
+    out_dir: Path,
+    progress: bool,
+) -> int:
+    rows, _, _ = sweep(
+        scenario=scenario,
+        grids=grids,
+        overrides=overrides,
+        seeds=seeds,
+        jobs=jobs,
+        backend=backend,
+        address=address,
+        out_dir=out_dir,
+        progress=progress,
+    )
+    print(format_table(rows))
+    for r in rows:
+        if r.get("failures"):
+            label = ", ".join(f"{k}={r[k]}" for k in r if "." in k or k == "seed")
+            print(f"failed in [{label}]: {r['failures']}"[:400])
+    csv_path, json_path = write_table(rows, out_dir, f"sweep_{scenario.stem}")
+    print(f"table: {csv_path} and {json_path}")
+    return 0
