@@ -1,8 +1,9 @@
 """Riderless motorcycle: the 7-state joint kinematic-dynamic model of Sect. 7.4.2.
 
-TO BE WRITTEN (motorcycle helper): f, jacobians, motorcycle_model, in the corrected
-form of DESIGN.md section 3.5. The parameter dataclass below is a contract: other
-modules (reference generation, plants) import it.
+The equations are the seed's eqs. 7.66-7.73 in the corrected form of DESIGN.md section 3.5
+(the seed's 7.69 has cos(psi) for cos(phi) and h psi_ddot for b psi_ddot, 7.71 an extra
+cos(x4) inside the bracket, 7.73 drops 1/h in row 5 of G). The Jacobians (the seed's
+7.74-7.78) are re-derived here and tested against finite differences.
 
 States x = (x [m], y [m], psi [rad], phi [rad], phi_dot [rad/s], v [m/s], delta [rad]),
 phi positive leaning right (to the outside of a left turn).
@@ -12,6 +13,12 @@ Inputs u = (v_dot [m/s^2], delta_dot [rad/s]).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
+
+import numpy as np
+from scipy.optimize import brentq
+
+from models.base import FloatArray, Model
 
 STATE_NAMES = ("x", "y", "psi", "phi", "phi_dot", "v", "delta")
 INPUT_NAMES = ("v_dot", "delta_dot")
@@ -24,3 +31,111 @@ class MotorcycleParams:
     b: float = 0.6  # horizontal distance of the CoM ahead of the rear contact [m]
     h: float = 0.55  # CoM height above the ground [m]
     g: float = 9.81  # gravity [m/s^2]
+
+
+def drift(x: FloatArray, p: MotorcycleParams) -> FloatArray:
+    """The drift f(x) (7,) of eq. 7.72 (corrected eq. 7.73, first vector)."""
+    psi, phi, phi_dot, v, delta = x[2], x[3], x[4], x[5], x[6]
+    sigma = np.tan(delta) / p.p  # path curvature [1/m]
+    s4, c4 = np.sin(phi), np.cos(phi)
+    roll = (p.g * s4 + c4 * (1.0 + p.h * sigma * s4) * sigma * v**2) / p.h
+    return np.array([v * np.cos(psi), v * np.sin(psi), v * sigma, phi_dot, roll, 0.0, 0.0])
+
+
+def input_gain(x: FloatArray, p: MotorcycleParams) -> FloatArray:
+    """G(x) (7 x 2) of eq. 7.72 (corrected eq. 7.73: the 1/h of row 5 restored)."""
+    phi, v, delta = x[3], x[5], x[6]
+    c4, c7 = np.cos(phi), np.cos(delta)
+    G = np.zeros((7, 2))
+    G[4, 0] = p.b * c4 * np.tan(delta) / (p.p * p.h)  # (b/h) cos x4 tan x7 / p
+    G[4, 1] = p.b * c4 * v / (p.p * p.h * c7**2)  # (b/h) cos x4 x6 / (p cos^2 x7)
+    G[5, 0] = 1.0  # x6_dot = u1
+    G[6, 1] = 1.0  # x7_dot = u2
+    return G
+
+
+def f(x: FloatArray, u: FloatArray, p: MotorcycleParams) -> FloatArray:
+    """x_dot = f(x) + G(x) u (eqs. 7.71-7.72, corrected as in DESIGN.md 3.5). Shapes (7,), (2,)."""
+    x = np.asarray(x, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64)
+    return np.asarray(drift(x, p) + input_gain(x, p) @ u)
+
+
+def jacobians(x: FloatArray, u: FloatArray, p: MotorcycleParams) -> tuple[FloatArray, FloatArray]:
+    """A = d/dx [f(x) + G(x) u] (7 x 7) and B = G(x) (7 x 2) at (x, u): eqs. 7.74-7.78.
+
+    Row 5 is F5 = (1/h) { g sin x4 + cos x4 [K + M] } with
+    K = (1 + h sigma sin x4) sigma x6^2 and M = b (u1 sigma + u2 x6 / (p cos^2 x7)),
+    sigma = tan(x7) / p, sigma' = d sigma / d x7 = 1 / (p cos^2 x7).
+    """
+    psi, phi, v, delta = x[2], x[3], x[5], x[6]
+    u1, u2 = u[0], u[1]
+    P, b, h, g = p.p, p.b, p.h, p.g
+    s3, c3 = np.sin(psi), np.cos(psi)
+    s4, c4 = np.sin(phi), np.cos(phi)
+    s7, c7 = np.sin(delta), np.cos(delta)
+    sigma = np.tan(delta) / P
+    dsigma = 1.0 / (P * c7**2)  # d sigma / d x7
+    K = (1.0 + h * sigma * s4) * sigma * v**2
+    M = b * (u1 * sigma + u2 * v / (P * c7**2))
+
+    A = np.zeros((7, 7))
+    # Row 1: x1_dot = x6 cos x3.
+    A[0, 2] = -v * s3  # d/dx3 = -x6 sin x3
+    A[0, 5] = c3  # d/dx6 = cos x3
+    # Row 2: x2_dot = x6 sin x3.
+    A[1, 2] = v * c3  # d/dx3 = x6 cos x3
+    A[1, 5] = s3  # d/dx6 = sin x3
+    # Row 3: x3_dot = x6 tan(x7) / p.
+    A[2, 5] = sigma  # d/dx6 = tan(x7) / p
+    A[2, 6] = v * dsigma  # d/dx7 = x6 / (p cos^2 x7)
+    # Row 4: x4_dot = x5.
+    A[3, 4] = 1.0
+    # Row 5: d/dx4 = (1/h) { g cos x4 - sin x4 [K + M] + cos x4 dK/dx4 }, dK/dx4 = h sigma^2 x6^2 cos x4.
+    A[4, 3] = (g * c4 - s4 * (K + M) + c4 * h * sigma**2 * v**2 * c4) / h
+    # d/dx6 = (1/h) cos x4 [ 2 sigma x6 (1 + h sigma sin x4) + b u2 / (p cos^2 x7) ].
+    A[4, 5] = c4 * (2.0 * sigma * v * (1.0 + h * sigma * s4) + b * u2 / (P * c7**2)) / h
+    # d/dx7 = (1/h) cos x4 [ sigma' x6^2 (1 + 2 h sigma sin x4)
+    #                        + b (u1 sigma' + 2 u2 x6 sin x7 / (p cos^3 x7)) ].
+    dK7 = dsigma * v**2 * (1.0 + 2.0 * h * sigma * s4)
+    dM7 = b * (u1 * dsigma + 2.0 * u2 * v * s7 / (P * c7**3))
+    A[4, 6] = c4 * (dK7 + dM7) / h
+    # Rows 6, 7: x6_dot = u1, x7_dot = u2 do not depend on x.
+    return A, input_gain(x, p)
+
+
+def lean_residual(phi: float, sigma: float, v: float, p: MotorcycleParams) -> float:
+    """g sin(phi) + cos(phi) (1 + h sigma sin(phi)) sigma v^2 (DESIGN.md 3.7) [m/s^2]."""
+    s, c = np.sin(phi), np.cos(phi)
+    return float(p.g * s + c * (1.0 + p.h * sigma * s) * sigma * v**2)
+
+
+def lean_for_turn(sigma: float, v: float, p: MotorcycleParams) -> float:
+    """Quasi-static lean phi [rad] on a turn of curvature sigma [1/m] at speed v [m/s].
+
+    Solves g sin(phi) + cos(phi) (1 + h sigma sin(phi)) sigma v^2 = 0 (row 5 of eq. 7.71 with
+    phi_ddot = 0 and psi_ddot = 0) exactly, by a bracketed root find on phi in (-pi/2, 0) for
+    sigma > 0 (a left turn: lean left, phi < 0) and on (0, pi/2) for sigma < 0.
+    """
+    k = sigma * v**2
+    if k == 0.0:
+        return 0.0
+    sign = -1.0 if k > 0.0 else 1.0
+    # The residual is +-k at phi = 0 and -+g at phi = -+pi/2: a sign change on the bracket.
+    # With theta = |phi| it reads -g sin(theta) + cos(theta) (1 - h |sigma| sin(theta)) |k|,
+    # strictly decreasing while the last bracket is positive and negative beyond: one root.
+    root = brentq(lean_residual, 0.0, sign * 0.5 * np.pi, args=(sigma, v, p), xtol=1e-15)
+    return float(root)
+
+
+def motorcycle_model(p: MotorcycleParams | None = None) -> Model:
+    """The corrected 7-state model as the `Model` bundle controllers and estimators use."""
+    p = p or MotorcycleParams()
+    return Model(
+        name="motorcycle",
+        state_names=STATE_NAMES,
+        input_names=INPUT_NAMES,
+        angle_states=ANGLE_STATES,
+        f=partial(f, p=p),
+        jacobians=partial(jacobians, p=p),
+    )
