@@ -161,7 +161,7 @@ def save_arrays(path: str | Path, arrays: RunArrays) -> None:
     data["input_names"] = np.array(arrays.input_names)
     data["body_names"] = np.array(arrays.body_names)
     with open(path, "wb") as fh:
-        np.savez_compressed(fh, **data)
+        np.savez_compressed(fh, **data)  # type: ignore[arg-type]
 
 
 def load_arrays(path: str | Path) -> RunArrays:
