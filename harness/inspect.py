@@ -1,0 +1,104 @@
+"""`unimoto inspect RUN.rrd|RUN.json`: a short text description of a run's output.
+
+For a recording: its entities with their row counts, the sim_time range, and the
+status and RMSE of the metrics document stored in it (/docs/metrics). For a
+metrics JSON: scenario, status, message, simulated time, RMSE, late RMSE,
+estimation RMSE and warnings. A missing or unreadable file raises ScenarioError
+("<path>: <what>"), which the command line maps to exit code 2.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from harness.record_read import read_text, summarize
+from models.errors import ScenarioError
+
+
+def _fmt_errors(values: Any) -> str:
+    """{'x': 0.0021, ...} -> 'x 0.0021  y ...' (or '-' when absent)."""
+    if not isinstance(values, dict) or not values:
+        return "-"
+    parts = []
+    for k, v in values.items():
+        parts.append(f"{k} {v:.4g}" if isinstance(v, int | float) else f"{k} {v}")
+    return "  ".join(parts)
+
+
+def describe_metrics(m: dict[str, Any]) -> list[str]:
+    """The lines that describe a metrics dict (DESIGN.md section 2.3)."""
+    lines = [
+        f"scenario: {m.get('scenario', '-')}  vehicle: {m.get('vehicle', '-')}  "
+        f"plant: {m.get('plant', '-')}",
+        f"status: {m.get('status', '-')}" + (f"  ({m['message']})" if m.get("message") else ""),
+    ]
+    if "sim_time_s" in m or "wall_time_s" in m:
+        lines.append(
+            f"sim time: {m.get('sim_time_s', float('nan')):.3f} s  "
+            f"wall time: {m.get('wall_time_s', float('nan')):.3f} s"
+        )
+    lines.append(f"rmse: {_fmt_errors(m.get('rmse'))}")
+    lines.append(f"late rmse: {_fmt_errors(m.get('late_rmse'))}")
+    if "estimation_rmse" in m:
+        lines.append(f"estimation rmse: {_fmt_errors(m['estimation_rmse'])}")
+    warnings = m.get("warnings") or []
+    lines.append(f"warnings: {len(warnings)}")
+    lines.extend(f"  - {w}" for w in warnings)
+    return lines
+
+
+def _describe_json(path: Path) -> str:
+    try:
+        m = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ScenarioError(f"{path}: not a readable metrics JSON ({exc})") from exc
+    if not isinstance(m, dict):
+        raise ScenarioError(f"{path}: not a metrics JSON (top level is not an object)")
+    return "\n".join([f"{path}", *describe_metrics(m)])
+
+
+def _describe_rrd(path: Path) -> str:
+    s = summarize(path)
+    span = (
+        f"sim_time {s.time_range[0]:.3f} .. {s.time_range[1]:.3f} s"
+        if s.time_range
+        else "no sim_time data"
+    )
+    lines = [
+        f"{path}: application {s.application_id}, {span}, "
+        + ("blueprint stored" if s.has_blueprint else "no blueprint")
+    ]
+    if "/docs/metrics" in s.rows:
+        try:
+            m = json.loads(read_text(path, "/docs/metrics"))
+        except (ScenarioError, json.JSONDecodeError):
+            m = None
+        if isinstance(m, dict):
+            lines.append(f"status: {m.get('status', '-')}")
+            lines.append(f"rmse: {_fmt_errors(m.get('rmse'))}")
+        else:
+            lines.append("metrics: unreadable")
+    else:
+        lines.append("metrics: none stored")
+    width = max((len(e) for e in s.rows), default=0)
+    lines.append(f"entities ({len(s.rows)}):")
+    for entity, rows in s.rows.items():
+        tag = "  +static" if entity in s.static and rows else ("  static" if not rows else "")
+        lines.append(f"  {entity:<{width}}  {rows:>7}{tag}")
+    return "\n".join(lines)
+
+
+def describe(path: Path) -> str:
+    """A text description of RUN.rrd or RUN.json (see the module docstring)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such file")
+    match path.suffix.lower():
+        case ".rrd":
+            return _describe_rrd(path)
+        case ".json":
+            return _describe_json(path)
+        case _:
+            raise ScenarioError(f"{path}: expected a .rrd recording or a .json metrics file")

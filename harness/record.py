@@ -1,0 +1,459 @@
+"""Write one run to a Rerun recording (.rrd), in batches, with a default blueprint.
+
+Entity layout (timeline ``sim_time``, a duration in seconds):
+
+  /world                            3D scene, z up (static ViewCoordinates)
+  /world/ground                     ground plane (Mesh3D quad under the paths)
+  /world/static/<geom>              world geoms (GeomVisual.body == -1)
+  /world/bodies/<body>              body pose over time (Transform3D column)
+  /world/bodies/<body>/<geom>       static geom: its local pose (Transform3D) and shape
+  /world/vehicle                    pose marker from (x, y, heading) when the plant has no bodies
+  /world/paths/reference            the full reference path (static LineStrips3D, red)
+  /top/xy                           top-down view frame (static Transform3D, y flipped so y is up)
+  /top/xy/{reference,true,estimate} Points2D columns (red, blue, green), full history in the view
+  /top/xy/vehicle                   current position (Points2D column, latest only in the view)
+  /states/<name>/{true,reference,estimate}   Scalars
+  /errors/<name>                    Scalars, x - x_ref, angles wrapped
+  /inputs/<name>/{applied,reference}         Scalars (applied u, feedforward u_ref)
+  /velocity/{x_dot,y_dot}/{true,estimate}    Scalars [m/s]
+  /riccati/{rho_used,feasible,solve_us}      Scalars (feasible as 0 / 1)
+  /docs/scenario, /docs/metrics     TextDocuments (resolved YAML, metrics JSON)
+
+Every time series goes out with one ``send_columns`` call; nothing is logged per step.
+Rows whose value is not finite (nan before a solve, a run that blew up) are left out.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from harness.result import GeomVisual, RunArrays
+from models.base import FloatArray, wrap_angle
+
+TIMELINE = "sim_time"
+
+# Colours of the seed's figures (7.31-7.32): reference red, true blue, estimate green.
+RED = (220, 40, 40, 255)
+BLUE = (40, 80, 220, 255)
+GREEN = (30, 170, 60, 255)
+GREY = (150, 150, 150, 255)
+BLACK = (20, 20, 20, 255)
+
+# States that are angles in the models (unicycle theta; motorcycle psi, phi, delta).
+ANGLE_NAMES = frozenset({"theta", "psi", "phi", "delta"})
+HEADING_NAMES = ("theta", "psi")
+
+_GROUND_RGBA = (0.55, 0.6, 0.55, 1.0)
+_NAME_OK = re.compile(r"[^A-Za-z0-9_\-]")
+
+
+def entity_name(name: str, fallback: str) -> str:
+    """A Rerun entity path part for a MuJoCo name (other characters -> '_'; empty -> fallback)."""
+    s = _NAME_OK.sub("_", name.strip())
+    return s or fallback
+
+
+def _unique(names: list[str]) -> list[str]:
+    """Entity paths made unique by a suffix (_2, _3, ...) where a name repeats."""
+    seen: dict[str, int] = {}
+    out = []
+    for n in names:
+        seen[n] = seen.get(n, 0) + 1
+        out.append(n if seen[n] == 1 else f"{n}_{seen[n]}")
+    return out
+
+
+def _json_default(obj: Any) -> Any:
+    """numpy scalars and arrays in the metrics dict -> plain Python."""
+    if isinstance(obj, np.generic | np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serializable: {type(obj).__name__}")
+
+
+def quat_wxyz_to_xyzw(q: FloatArray) -> FloatArray:
+    """Reorder quaternions (..., 4) from MuJoCo's (w, x, y, z) to Rerun's (x, y, z, w)."""
+    q = np.asarray(q, dtype=np.float64)
+    return np.concatenate([q[..., 1:4], q[..., 0:1]], axis=-1)
+
+
+def wrapped_errors(arrays: RunArrays, *, angle_states: Sequence[int] | None = None) -> FloatArray:
+    """Tracking error x - x_ref (N x n) with the angle states wrapped to [-pi, pi).
+
+    angle_states: indices of the angle states; None takes them by name (ANGLE_NAMES).
+    """
+    e = np.asarray(arrays.x - arrays.x_ref, dtype=np.float64)
+    if angle_states is None:
+        angle_states = [i for i, n in enumerate(arrays.state_names) if n in ANGLE_NAMES]
+    idx = list(angle_states)
+    if idx:
+        e[:, idx] = wrap_angle(e[:, idx])
+    return e
+
+
+def _shape(g: GeomVisual, *, extent: float) -> Any:
+    """The Rerun archetype of one MuJoCo geom, centred on the geom frame (MuJoCo's conventions).
+
+    MuJoCo sizes: sphere (r), capsule / cylinder (r, half-length along z), ellipsoid and box
+    (half-sizes), plane (half-sizes x, y; 0 = infinite, drawn `extent` wide).
+    """
+    size = np.asarray(g.size, dtype=np.float64)
+    rgba = np.asarray(g.rgba, dtype=np.float32)
+    solid = rr.components.FillMode.Solid
+    match g.kind:
+        case "sphere":
+            r = float(size[0])
+            return rr.Ellipsoids3D(half_sizes=[[r, r, r]], colors=[rgba], fill_mode=solid)
+        case "ellipsoid":
+            return rr.Ellipsoids3D(half_sizes=[size[:3]], colors=[rgba], fill_mode=solid)
+        case "box":
+            return rr.Boxes3D(half_sizes=[size[:3]], colors=[rgba], fill_mode=solid)
+        case "cylinder":
+            return rr.Cylinders3D(
+                lengths=[2.0 * size[1]], radii=[size[0]], colors=[rgba], fill_mode=solid
+            )
+        case "capsule":
+            # Rerun's capsule starts at its origin and runs +z; MuJoCo's is centred.
+            hl = float(size[1])
+            return rr.Capsules3D(
+                lengths=[2.0 * hl],
+                radii=[size[0]],
+                translations=[[0.0, 0.0, -hl]],
+                colors=[rgba],
+                fill_mode=solid,
+            )
+        case "mesh":
+            if g.vertices is None or g.faces is None:
+                raise ValueError(f"geom {g.name!r}: mesh without vertices/faces")
+            return rr.Mesh3D(
+                vertex_positions=np.asarray(g.vertices, dtype=np.float32),
+                triangle_indices=np.asarray(g.faces, dtype=np.uint32),
+                albedo_factor=rgba,
+            )
+        case "plane":
+            return _quad(
+                float(size[0]) if size[0] > 0 else extent,
+                float(size[1]) if size[1] > 0 else extent,
+                rgba,
+            )
+        case _:
+            raise ValueError(f"geom {g.name!r}: unknown geom kind {g.kind!r}")
+
+
+def _quad(hx: float, hy: float, rgba: Sequence[float] | np.ndarray, z: float = 0.0) -> rr.Mesh3D:
+    """A flat rectangle of half-sizes (hx, hy) [m] in the z = const plane, two triangles."""
+    v = np.array([[-hx, -hy, z], [hx, -hy, z], [hx, hy, z], [-hx, hy, z]], dtype=np.float32)
+    f = np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)
+    n = np.tile(np.array([0.0, 0.0, 1.0], dtype=np.float32), (4, 1))
+    return rr.Mesh3D(
+        vertex_positions=v,
+        triangle_indices=f,
+        vertex_normals=n,
+        albedo_factor=np.asarray(rgba, dtype=np.float32),
+    )
+
+
+def _path_bounds(arrays: RunArrays) -> tuple[float, float, float, float]:
+    """(xmin, xmax, ymin, ymax) [m] of the reference and true paths, 10 % margin (min 0.5 m)."""
+    pts = np.concatenate([arrays.x_ref[:, :2], arrays.x[:, :2]])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) == 0:
+        return -1.0, 1.0, -1.0, 1.0
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = np.maximum(0.1 * (hi - lo), 0.5)
+    lo, hi = lo - pad, hi + pad
+    return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
+
+
+def _times(t: FloatArray) -> rr.TimeColumn:
+    return rr.TimeColumn(TIMELINE, duration=np.asarray(t, dtype=np.float64))
+
+
+def _send_scalars(
+    rec: rr.RecordingStream,
+    path: str,
+    t: FloatArray,
+    values: FloatArray,
+    *,
+    color: Sequence[int],
+    name: str,
+) -> None:
+    """One Scalars series (finite rows only) and its static line style."""
+    v = np.asarray(values, dtype=np.float64)
+    ok = np.isfinite(v)
+    if not ok.any():
+        return
+    rec.log(path, rr.SeriesLines(colors=[color], names=[name]), static=True)
+    rec.send_columns(path, indexes=[_times(t[ok])], columns=rr.Scalars.columns(scalars=v[ok]))
+
+
+def _send_points2d(
+    rec: rr.RecordingStream,
+    path: str,
+    t: FloatArray,
+    xy: FloatArray,
+    *,
+    color: Sequence[int],
+    radius: float,
+) -> None:
+    """One Points2D column (one point per time), finite rows only; style logged statically."""
+    ok = np.all(np.isfinite(xy), axis=1)
+    if not ok.any():
+        return
+    # Negative radii are UI points: the same size on screen at any zoom.
+    rec.log(path, rr.Points2D.from_fields(colors=[color], radii=[-radius]), static=True)
+    rec.send_columns(path, indexes=[_times(t[ok])], columns=rr.Points2D.columns(positions=xy[ok]))
+
+
+def _log_scene(rec: rr.RecordingStream, arrays: RunArrays) -> None:
+    """Static geometry, the ground, body poses over time (or a vehicle marker), the 3D reference."""
+    rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    xmin, xmax, ymin, ymax = _path_bounds(arrays)
+    extent = max(xmax - xmin, ymax - ymin)
+    rec.log(
+        "/world/ground",
+        rr.Transform3D(translation=[(xmin + xmax) / 2, (ymin + ymax) / 2, -0.001]),
+        static=True,
+    )
+    rec.log(
+        "/world/ground",
+        _quad((xmax - xmin) / 2, (ymax - ymin) / 2, _GROUND_RGBA),
+        static=True,
+    )
+
+    bodies = _unique([entity_name(b, f"body{i}") for i, b in enumerate(arrays.body_names)])
+    paths = _unique(
+        [
+            ("/world/static" if g.body < 0 else f"/world/bodies/{bodies[g.body]}")
+            + f"/{entity_name(g.name, f'geom{i}')}"
+            for i, g in enumerate(arrays.geoms)
+        ]
+    )
+    for g, path in zip(arrays.geoms, paths, strict=True):
+        rec.log(
+            path,
+            rr.Transform3D(
+                translation=np.asarray(g.pos, dtype=np.float64),
+                quaternion=rr.Quaternion(xyzw=quat_wxyz_to_xyzw(g.quat)),
+            ),
+            static=True,
+        )
+        rec.log(path, _shape(g, extent=extent), static=True)
+
+    t = arrays.t
+    if arrays.body_pos is not None and arrays.body_quat is not None:
+        for b, name in enumerate(bodies):
+            pos = arrays.body_pos[:, b, :]
+            quat = quat_wxyz_to_xyzw(arrays.body_quat[:, b, :])
+            ok = np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(quat), axis=1)
+            if not ok.any():
+                continue
+            rec.send_columns(
+                f"/world/bodies/{name}",
+                indexes=[_times(t[ok])],
+                columns=rr.Transform3D.columns(translation=pos[ok], quaternion=quat[ok]),
+            )
+    else:
+        _log_vehicle_marker(rec, arrays)
+
+    ref = arrays.x_ref[:, :2]
+    ref = ref[np.all(np.isfinite(ref), axis=1)]
+    if len(ref) > 1:
+        strip = np.column_stack([ref, np.full(len(ref), 0.002)])
+        rec.log(
+            "/world/paths/reference",
+            rr.LineStrips3D([strip], colors=[RED], radii=[-1.5]),
+            static=True,
+        )
+
+
+def _log_vehicle_marker(rec: rr.RecordingStream, arrays: RunArrays) -> None:
+    """A box at (x, y) turned by the heading state, for plants without bodies (the model plant)."""
+    heading = next(
+        (arrays.state_names.index(n) for n in HEADING_NAMES if n in arrays.state_names), None
+    )
+    x = arrays.x
+    yaw = x[:, heading] if heading is not None else np.zeros(len(x))
+    ok = np.all(np.isfinite(x[:, :2]), axis=1) & np.isfinite(yaw)
+    if not ok.any():
+        return
+    half = yaw[ok] / 2.0
+    quat = np.column_stack([np.zeros((ok.sum(), 2)), np.sin(half), np.cos(half)])  # xyzw about z
+    pos = np.column_stack([x[ok, 0], x[ok, 1], np.full(ok.sum(), 0.1)])
+    rec.log(
+        "/world/vehicle",
+        rr.Boxes3D(half_sizes=[[0.25, 0.15, 0.1]], colors=[BLUE], fill_mode="solid"),
+        static=True,
+    )
+    rec.send_columns(
+        "/world/vehicle",
+        indexes=[_times(arrays.t[ok])],
+        columns=rr.Transform3D.columns(translation=pos, quaternion=quat),
+    )
+
+
+def _log_top(rec: rr.RecordingStream, arrays: RunArrays) -> None:
+    """The top-down x-y view: reference, true and estimated paths, and the current position."""
+    # A 2D view has y pointing down; flip it once here so the data keep their own (x, y).
+    rec.log("/top/xy", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
+    t = arrays.t
+    _send_points2d(rec, "/top/xy/reference", t, arrays.x_ref[:, :2], color=RED, radius=1.5)
+    _send_points2d(rec, "/top/xy/true", t, arrays.x[:, :2], color=BLUE, radius=1.5)
+    if arrays.x_hat is not None:
+        _send_points2d(rec, "/top/xy/estimate", t, arrays.x_hat[:, :2], color=GREEN, radius=1.5)
+    _send_points2d(rec, "/top/xy/vehicle", t, arrays.x[:, :2], color=BLACK, radius=6.0)
+
+
+def _log_series(
+    rec: rr.RecordingStream, arrays: RunArrays, *, angle_states: Sequence[int] | None
+) -> None:
+    """States, errors, inputs, velocities and Riccati figures as Scalars columns."""
+    t = arrays.t
+    for i, name in enumerate(arrays.state_names):
+        base = f"/states/{name}"
+        _send_scalars(rec, f"{base}/true", t, arrays.x[:, i], color=BLUE, name=f"{name} true")
+        _send_scalars(
+            rec, f"{base}/reference", t, arrays.x_ref[:, i], color=RED, name=f"{name} reference"
+        )
+        if arrays.x_hat is not None:
+            _send_scalars(
+                rec, f"{base}/estimate", t, arrays.x_hat[:, i], color=GREEN, name=f"{name} estimate"
+            )
+    e = wrapped_errors(arrays, angle_states=angle_states)
+    for i, name in enumerate(arrays.state_names):
+        _send_scalars(rec, f"/errors/{name}", t, e[:, i], color=BLUE, name=f"{name} error")
+    for j, name in enumerate(arrays.input_names):
+        base = f"/inputs/{name}"
+        _send_scalars(rec, f"{base}/applied", t, arrays.u[:, j], color=BLUE, name=f"{name} applied")
+        _send_scalars(
+            rec, f"{base}/reference", t, arrays.u_ref[:, j], color=RED, name=f"{name} feedforward"
+        )
+    for k, name in enumerate(("x_dot", "y_dot")):
+        base = f"/velocity/{name}"
+        _send_scalars(rec, f"{base}/true", t, arrays.vel[:, k], color=BLUE, name=f"{name} true")
+        if arrays.vel_hat is not None:
+            _send_scalars(
+                rec,
+                f"{base}/estimate",
+                t,
+                arrays.vel_hat[:, k],
+                color=GREEN,
+                name=f"{name} estimate",
+            )
+    _send_scalars(rec, "/riccati/rho_used", t, arrays.rho_used, color=BLUE, name="rho used")
+    _send_scalars(
+        rec,
+        "/riccati/feasible",
+        t,
+        np.asarray(arrays.feasible, dtype=np.float64),
+        color=GREEN,
+        name="feasible",
+    )
+    _send_scalars(rec, "/riccati/solve_us", t, arrays.solve_us, color=GREY, name="solve [us]")
+
+
+def build_blueprint(arrays: RunArrays) -> rrb.Blueprint:
+    """Default layout: 3D scene and top-down paths on the left, the figures' panels on the right."""
+    full = rrb.VisibleTimeRange(
+        TIMELINE,
+        start=rrb.TimeRangeBoundary.infinite(),
+        end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0),
+    )
+    now = rrb.VisibleTimeRange(
+        TIMELINE,
+        start=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0),
+        end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0),
+    )
+    xmin, xmax, ymin, ymax = _path_bounds(arrays)
+    top = rrb.Spatial2DView(
+        origin="/top",
+        name="x-y path",
+        time_ranges=full,
+        # The view shows /top/xy flipped (y up): its bounds are in flipped coordinates.
+        visual_bounds=rrb.VisualBounds2D(x_range=[xmin, xmax], y_range=[-ymax, -ymin]),
+        overrides={"/top/xy/vehicle": rrb.VisibleTimeRanges(now)},
+    )
+    scene = rrb.Spatial3DView(origin="/world", name="3D", line_grid=rrb.LineGrid3D(visible=True))
+
+    def panel(name: str, origins: Sequence[str]) -> rrb.Container:
+        views = [rrb.TimeSeriesView(origin=o, name=o.rsplit("/", 1)[-1]) for o in origins]
+        return rrb.Vertical(*views, name=name)
+
+    tabs = [
+        panel("states", [f"/states/{n}" for n in arrays.state_names]),
+        panel("errors", [f"/errors/{n}" for n in arrays.state_names]),
+        panel("inputs", [f"/inputs/{n}" for n in arrays.input_names]),
+        panel("velocity", ["/velocity/x_dot", "/velocity/y_dot"]),
+        panel("riccati", ["/riccati/rho_used", "/riccati/feasible", "/riccati/solve_us"]),
+        rrb.Horizontal(
+            rrb.TextDocumentView(origin="/docs/scenario", name="scenario"),
+            rrb.TextDocumentView(origin="/docs/metrics", name="metrics"),
+            name="docs",
+        ),
+    ]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(scene, top, row_shares=[1, 1]),
+            rrb.Tabs(*tabs),
+            column_shares=[1, 1],
+        ),
+    )
+
+
+def write_recording(
+    path: Path,
+    arrays: RunArrays,
+    *,
+    scenario_yaml: str,
+    metrics: dict[str, Any],
+    application_id: str = "unimoto",
+    angle_states: Sequence[int] | None = None,
+) -> float:
+    """Write the run to `path` (.rrd) and return the seconds it took.
+
+    The file is written under a temporary name in the same directory
+    (``.<name>.part``) and renamed when complete, footer included, so `path` never
+    holds a half-written file; on any error the temporary file is removed and the
+    error propagates (a file already at `path` stays untouched).
+
+    angle_states: indices of the angle states (wrapped in /errors); None takes them by name.
+    """
+    t0 = time.perf_counter()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.part")
+    rec = rr.RecordingStream(application_id)
+    try:
+        rec.save(tmp, default_blueprint=build_blueprint(arrays))
+        _log_scene(rec, arrays)
+        _log_top(rec, arrays)
+        _log_series(rec, arrays, angle_states=angle_states)
+        rec.log(
+            "/docs/scenario",
+            rr.TextDocument(scenario_yaml, media_type=rr.MediaType.TEXT),
+            static=True,
+        )
+        rec.log(
+            "/docs/metrics",
+            rr.TextDocument(
+                json.dumps(metrics, indent=2, default=_json_default), media_type=rr.MediaType.TEXT
+            ),
+            static=True,
+        )
+        rec.flush()
+        rec.disconnect()  # writes the footer
+        os.replace(tmp, path)
+    except BaseException:
+        rec.disconnect()
+        tmp.unlink(missing_ok=True)
+        raise
+    return time.perf_counter() - t0
