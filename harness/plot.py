@@ -15,8 +15,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from harness.result import RunArrays
-from models.base import FloatArray, wrap_angle
+from harness.result import RunArrays, tracking_errors
 
 DPI = 100
 PATH_SIZE_IN = (6.0, 6.0)  # [in] width, height of the x-y figure
@@ -27,7 +26,6 @@ MIN_HEIGHT_IN = 3.0
 REF, TRUE, EST = "red", "blue", "green"
 
 # States that are angles in the models (unicycle theta; motorcycle psi, phi, delta).
-ANGLE_NAMES = frozenset({"theta", "psi", "phi", "delta"})
 
 KINDS = ("path", "states", "errors", "inputs")
 
@@ -60,17 +58,6 @@ def _figure(kind: str, arrays: RunArrays) -> Figure:
     fig = Figure(figsize=(w / DPI, h / DPI), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
-
-
-def tracking_errors(arrays: RunArrays, *, angle_states: Sequence[int] | None = None) -> FloatArray:
-    """x - x_ref (N x n), angle states wrapped to [-pi, pi) (None: found by name, ANGLE_NAMES)."""
-    e = np.asarray(arrays.x - arrays.x_ref, dtype=np.float64)
-    if angle_states is None:
-        angle_states = [i for i, n in enumerate(arrays.state_names) if n in ANGLE_NAMES]
-    idx = list(angle_states)
-    if idx:
-        e[:, idx] = wrap_angle(e[:, idx])
-    return e
 
 
 def path_figure(arrays: RunArrays, *, title: str = "") -> Figure:

@@ -37,8 +37,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from harness.result import GeomVisual, RunArrays
-from models.base import FloatArray, wrap_angle
+from harness.result import GeomVisual, RunArrays, tracking_errors
+from models.base import FloatArray
 
 TIMELINE = "sim_time"
 
@@ -50,7 +50,6 @@ GREY = (150, 150, 150, 255)
 BLACK = (20, 20, 20, 255)
 
 # States that are angles in the models (unicycle theta; motorcycle psi, phi, delta).
-ANGLE_NAMES = frozenset({"theta", "psi", "phi", "delta"})
 HEADING_NAMES = ("theta", "psi")
 
 _GROUND_RGBA = (0.55, 0.6, 0.55, 1.0)
@@ -84,20 +83,6 @@ def quat_wxyz_to_xyzw(q: FloatArray) -> FloatArray:
     """Reorder quaternions (..., 4) from MuJoCo's (w, x, y, z) to Rerun's (x, y, z, w)."""
     q = np.asarray(q, dtype=np.float64)
     return np.concatenate([q[..., 1:4], q[..., 0:1]], axis=-1)
-
-
-def wrapped_errors(arrays: RunArrays, *, angle_states: Sequence[int] | None = None) -> FloatArray:
-    """Tracking error x - x_ref (N x n) with the angle states wrapped to [-pi, pi).
-
-    angle_states: indices of the angle states; None takes them by name (ANGLE_NAMES).
-    """
-    e = np.asarray(arrays.x - arrays.x_ref, dtype=np.float64)
-    if angle_states is None:
-        angle_states = [i for i, n in enumerate(arrays.state_names) if n in ANGLE_NAMES]
-    idx = list(angle_states)
-    if idx:
-        e[:, idx] = wrap_angle(e[:, idx])
-    return e
 
 
 def _shape(g: GeomVisual, *, extent: float) -> Any:
@@ -328,7 +313,7 @@ def _log_series(
             _send_scalars(
                 rec, f"{base}/estimate", t, arrays.x_hat[:, i], color=GREEN, name=f"{name} estimate"
             )
-    e = wrapped_errors(arrays, angle_states=angle_states)
+    e = tracking_errors(arrays, angle_states=angle_states)
     for i, name in enumerate(arrays.state_names):
         _send_scalars(rec, f"/errors/{name}", t, e[:, i], color=BLUE, name=f"{name} error")
     for j, name in enumerate(arrays.input_names):

@@ -6,12 +6,13 @@ never the .rrd file. N is the number of control steps + 1 (the initial sample).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from models.base import FloatArray
+from models.base import FloatArray, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -70,6 +71,7 @@ class RunArrays:
     body_quat: FloatArray | None = None
     body_names: tuple[str, ...] = ()
     geoms: list[GeomVisual] = field(default_factory=list)
+    angle_states: tuple[int, ...] = ()
 
     @staticmethod
     def allocate(
@@ -131,6 +133,7 @@ class RunArrays:
             body_quat=cut(self.body_quat),
             body_names=self.body_names,
             geoms=self.geoms,
+            angle_states=self.angle_states,
         )
 
 
@@ -160,6 +163,7 @@ def save_arrays(path: str | Path, arrays: RunArrays) -> None:
     data["state_names"] = np.array(arrays.state_names)
     data["input_names"] = np.array(arrays.input_names)
     data["body_names"] = np.array(arrays.body_names)
+    data["angle_states"] = np.array(arrays.angle_states, dtype=np.intp)
     with open(path, "wb") as fh:
         np.savez_compressed(fh, **data)  # type: ignore[arg-type]
 
@@ -172,5 +176,26 @@ def load_arrays(path: str | Path) -> RunArrays:
             state_names=tuple(str(s) for s in z["state_names"]),
             input_names=tuple(str(s) for s in z["input_names"]),
             body_names=tuple(str(s) for s in z["body_names"]),
+            angle_states=tuple(int(i) for i in z["angle_states"]) if "angle_states" in z else (),
             **get,  # type: ignore[arg-type]
         )
+
+
+ANGLE_NAMES = frozenset({"theta", "psi", "phi", "delta"})
+
+
+def tracking_errors(arrays: RunArrays, *, angle_states: Sequence[int] | None = None) -> FloatArray:
+    """x - x_ref (N x n) with the angle states wrapped to [-pi, pi).
+
+    angle_states: indices of the angle states; None takes `arrays.angle_states`, or,
+    when that is empty (arrays from elsewhere), the states named in ANGLE_NAMES.
+    """
+    e = np.asarray(arrays.x - arrays.x_ref, dtype=np.float64)
+    if angle_states is None:
+        angle_states = arrays.angle_states or tuple(
+            i for i, n in enumerate(arrays.state_names) if n in ANGLE_NAMES
+        )
+    idx = list(angle_states)
+    if idx:
+        e[:, idx] = wrap_angle(e[:, idx])
+    return e

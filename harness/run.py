@@ -104,6 +104,7 @@ def simulate(
     )
     arrays.body_names = plant.body_names
     arrays.geoms = plant.geoms
+    arrays.angle_states = model.angle_states
 
     seeds = np.random.SeedSequence(scn.seed).spawn(2)
     rng_sensors = np.random.default_rng(seeds[0])

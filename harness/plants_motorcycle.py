@@ -1,0 +1,350 @@
+"""The MuJoCo motorcycle plant: assets/mjcf/motorcycle.xml as the true riderless motorcycle.
+
+The plant reports the state of the paper's 7-state model (models/motorcycle.py):
+x, y of the rear tyre's contact point, the heading psi of the rear frame, its roll phi
+(positive leaning right: right-hand rotation about the forward axis) and roll rate, the
+forward speed v of the rear contact, and the steering hinge angle delta (positive left).
+It takes the model's inputs (u1 = v_dot, u2 = delta_dot) and integrates them into servo
+set-points: a speed set-point for the rear wheel's velocity servo and a steering-angle
+set-point for the steering position servo (plus u2 itself as the steering-rate set-point).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from harness.plants_geometry import body_names, visual_geoms
+from harness.result import GeomVisual
+from models.base import FloatArray
+from models.motorcycle import MotorcycleParams, motorcycle_model
+
+DEFAULT_XML = Path(__file__).resolve().parent.parent / "assets" / "mjcf" / "motorcycle.xml"
+
+_TYRES = ("rear_tyre", "front_tyre")
+_GROUND = "ground"
+_SETTLE_STEPS = 300  # physics steps standing still to measure the tyres' static sink
+
+
+# ----------------------------------------------------------------------------- geometry
+
+
+def yaw_roll_matrix(psi: float, phi: float) -> FloatArray:
+    """R = Rz(psi) Rx(phi) (3 x 3): heading psi, roll phi about the forward axis, no pitch."""
+    cp, sp = np.cos(psi), np.sin(psi)
+    cr, sr = np.cos(phi), np.sin(phi)
+    return np.array([[cp, -sp * cr, sp * sr], [sp, cp * cr, -cp * sr], [0.0, sr, cr]])
+
+
+def yaw_pitch_roll(R: FloatArray) -> tuple[float, float, float]:
+    """Z-Y-X Euler angles (psi, theta, phi) [rad] of R = Rz(psi) Ry(theta) Rx(phi)."""
+    psi = float(np.arctan2(R[1, 0], R[0, 0]))  # heading of the forward axis on the ground
+    theta = float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0)))
+    phi = float(np.arctan2(R[2, 1], R[2, 2]))
+    return psi, theta, phi
+
+
+def ground_contact(centre: FloatArray, axle: FloatArray) -> FloatArray:
+    """Contact point (3,) on the ground z = 0 of a thin wheel with centre (3,) and axle (3,).
+
+    The point lies in the wheel's plane, straight "down" from the centre within that plane
+    (the direction of -z with its component along the axle removed), where that line meets
+    the ground. At a lean phi it sits about r sin(phi) sideways of the centre's projection.
+    """
+    a = axle / np.linalg.norm(axle)
+    down = np.array([0.0, 0.0, -1.0]) + a[2] * a  # -e_z minus its component along a
+    down /= np.linalg.norm(down)
+    return np.asarray(centre + (centre[2] / -down[2]) * down)
+
+
+def resting_centre_height(r: float, half_width: float, phi: float) -> float:
+    """Height [m] of an ellipsoid tyre's centre (half-sizes r, w, r) resting at lean phi."""
+    return float(np.hypot(r * np.cos(phi), half_width * np.sin(phi)))
+
+
+def rolling_radius(r: float, half_width: float, phi: float) -> float:
+    """Distance [m] from the axle to the lowest point of an ellipsoid tyre at lean phi.
+
+    The lowest point of the ellipsoid (half-sizes r, w, r) leaned by phi is at distance
+    r^2 cos(phi) / sqrt(r^2 cos^2(phi) + w^2 sin^2(phi)) from the axle line: the wheel rolls on
+    a radius a little under r (0.05 % at 0.3 rad for w / r = 0.1).
+    """
+    c, s = np.cos(phi), np.sin(phi)
+    return float(r * r * c / np.hypot(r * c, half_width * s))
+
+
+def build_spec(
+    xml_path: Path, *, timestep: float, trail: float, head_angle: float
+) -> mujoco.MjSpec:
+    """Load the MJCF and set the fork geometry: trail [m] and steering-axis tilt [rad].
+
+    The file holds a vertical steering axis through the front axle. The steering axis is
+    tilted backwards by head_angle and moved so that it meets the ground `trail` ahead of the
+    front contact, which stays where it was (the wheelbase does not change).
+    """
+    spec = mujoco.MjSpec.from_file(str(xml_path))
+    spec.option.timestep = timestep
+    if trail == 0.0 and head_angle == 0.0:
+        return spec
+    fork, front = spec.body("fork"), spec.body("front_wheel")
+    r = float(spec.geom("front_tyre").size[0])
+    x_front = float(fork.pos[0] + front.pos[0])  # front axle ahead of the rear axle [m]
+    lam, c = head_angle, trail
+    # The axis meets axle height (the frame origin's z) at x_front + c - r tan(lam).
+    fork.pos = [x_front + c - r * np.tan(lam), 0.0, float(fork.pos[2])]
+    fork.quat = [np.cos(-lam / 2), 0.0, np.sin(-lam / 2), 0.0]  # about +y: top tilts back
+    # The front axle's offset (r tan(lam) - c) ahead of that point, in the tilted fork frame.
+    a = r * np.tan(lam) - c
+    offset = np.array([a * np.cos(lam), 0.0, -a * np.sin(lam)])
+    front.pos = offset
+    for name, side in (("fork_left", 1.0), ("fork_right", -1.0)):
+        g = spec.geom(name)
+        g.pos = offset + np.array([0.0, side * abs(float(g.pos[1])), float(g.pos[2])])
+    fork.ipos = offset + np.array([0.0, 0.0, float(fork.ipos[2])])
+    return spec
+
+
+# ----------------------------------------------------------------------------- the plant
+
+
+class MujocoMotorcyclePlant:
+    """The riderless motorcycle in MuJoCo, seen through the paper model's state (Plant).
+
+    Attributes:
+      params: nominal MotorcycleParams (p, b, h, g) measured on the compiled model at
+        mass_scale 1: wheelbase, CoM distance ahead of the rear contact, CoM height.
+      model: motorcycle_model(params), the paper model whose state this plant reports.
+      mjmodel / mjdata: the compiled MuJoCo model (masses scaled) and its data.
+    """
+
+    def __init__(
+        self,
+        *,
+        timestep: float = 0.001,
+        mass_scale: float = 1.0,
+        trail: float = 0.0,  # [m]
+        head_angle: float = 0.0,  # [rad] steering-axis tilt from vertical
+        xml_path: str | Path | None = None,
+    ) -> None:
+        if timestep <= 0.0 or mass_scale <= 0.0:
+            raise ValueError("timestep and mass_scale must be positive")
+        spec = build_spec(
+            Path(xml_path) if xml_path else DEFAULT_XML,
+            timestep=timestep,
+            trail=trail,
+            head_angle=head_angle,
+        )
+        self.mjmodel = spec.compile()
+        self.mjdata = mujoco.MjData(self.mjmodel)
+        m = self.mjmodel
+        self.timestep = timestep
+        self.mass_scale = mass_scale
+
+        def oid(kind: mujoco.mjtObj, name: str) -> int:
+            return int(mujoco.mj_name2id(m, kind, name))
+
+        self._frame = oid(mujoco.mjtObj.mjOBJ_BODY, "rear_frame")
+        self._rear = oid(mujoco.mjtObj.mjOBJ_BODY, "rear_wheel")
+        self._front = oid(mujoco.mjtObj.mjOBJ_BODY, "front_wheel")
+        root = oid(mujoco.mjtObj.mjOBJ_JOINT, "root")
+        self._qpos_root = int(m.jnt_qposadr[root])
+        self._dof_root = int(m.jnt_dofadr[root])
+        self._qpos_j: dict[str, int] = {}
+        self._dof_j: dict[str, int] = {}
+        for name in ("rear_wheel", "steer", "front_wheel"):
+            j = oid(mujoco.mjtObj.mjOBJ_JOINT, name)
+            self._qpos_j[name] = int(m.jnt_qposadr[j])
+            self._dof_j[name] = int(m.jnt_dofadr[j])
+        self._act_drive = oid(mujoco.mjtObj.mjOBJ_ACTUATOR, "drive")
+        self._act_steer = oid(mujoco.mjtObj.mjOBJ_ACTUATOR, "steer_pos")
+        self._act_rate = oid(mujoco.mjtObj.mjOBJ_ACTUATOR, "steer_vel")
+        rear_tyre = oid(mujoco.mjtObj.mjOBJ_GEOM, "rear_tyre")
+        self._r = float(m.geom_size[rear_tyre, 0])  # rear tyre radius [m]
+        self._w = float(m.geom_size[rear_tyre, 1])  # rear tyre half-width [m]
+        # Geoms allowed to touch: the tyres and the ground itself.
+        self._allowed = np.zeros(m.ngeom, dtype=bool)
+        for name in (*_TYRES, _GROUND):
+            self._allowed[oid(mujoco.mjtObj.mjOBJ_GEOM, name)] = True
+
+        self._sink = 0.0
+        self._r_roll = self._r  # rear rolling radius [m], see _update_rolling_radius
+        self._v_sp = 0.0  # rear contact speed set-point [m/s]
+        self._delta_sp = 0.0  # steering angle set-point [rad]
+        self._touch: str | None = None
+        self.params = MotorcycleParams()  # placeholder until measured (reset reads p)
+        self.params = self._measure_params()
+        self.model = motorcycle_model(self.params)
+        if mass_scale != 1.0:
+            # Uniform scaling keeps every CoM, hence b and h; setConst refreshes the derived
+            # quantities (subtree masses, constraint weights).
+            m.body_mass[1:] *= mass_scale
+            m.body_inertia[1:] *= mass_scale
+            mujoco.mj_setConst(m, self.mjdata)
+        self._sink = self._measure_sink()
+        self.body_names: tuple[str, ...] = body_names(m)
+        self.geoms: list[GeomVisual] = visual_geoms(m)
+        self.reset(np.zeros(7), np.zeros(2))
+
+    # -- construction helpers
+
+    def _measure_params(self) -> MotorcycleParams:
+        """p, b, h, g of the nominal model standing upright and straight (no sink)."""
+        m, d = self.mjmodel, self.mjdata
+        self.reset(np.zeros(7), np.zeros(2))
+        rear = ground_contact(d.xpos[self._rear], d.xmat[self._rear].reshape(3, 3)[:, 1])
+        front = ground_contact(d.xpos[self._front], d.xmat[self._front].reshape(3, 3)[:, 1])
+        com = d.subtree_com[self._frame]
+        fwd = d.xmat[self._frame].reshape(3, 3)[:, 0]
+        return MotorcycleParams(
+            p=float(np.linalg.norm((front - rear)[:2])),
+            b=float(np.dot(com - rear, fwd)),
+            h=float(com[2]),
+            g=float(-m.opt.gravity[2]),
+        )
+
+    def _measure_sink(self) -> float:
+        """Static vertical offset [m] of the frame when it stands still on its tyres."""
+        self.reset(np.zeros(7), np.zeros(2))
+        z0 = float(self.mjdata.qpos[self._qpos_root + 2])
+        for _ in range(_SETTLE_STEPS):
+            mujoco.mj_step(self.mjmodel, self.mjdata)
+        return float(self.mjdata.qpos[self._qpos_root + 2]) - z0
+
+    # -- Plant protocol
+
+    @property
+    def time(self) -> float:
+        return float(self.mjdata.time)
+
+    def reset(self, x0: FloatArray, u0: FloatArray) -> None:
+        """Place the bike at paper state x0 (7,), steering at rate u0[1], tyres on the ground.
+
+        The rear contact is put at (x, y), the frame at heading psi and roll phi (no pitch),
+        rolling at v without slip, yawing at v tan(delta) / p, rolling over at phi_dot.
+        """
+        m, d = self.mjmodel, self.mjdata
+        x, y, psi, phi, phi_dot, v, delta = (float(s) for s in np.asarray(x0, dtype=np.float64))
+        delta_dot = float(np.asarray(u0, dtype=np.float64)[1])
+        mujoco.mj_resetData(m, d)
+        R = yaw_roll_matrix(psi, phi)
+        contact = np.array([x, y, 0.0])
+        height = resting_centre_height(self._r, self._w, phi) + self._sink
+        centre = contact + (height / np.cos(phi)) * R[:, 2]  # rear axle = frame origin
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, R.reshape(-1))
+        qr, dr = self._qpos_root, self._dof_root
+        d.qpos[qr : qr + 3] = centre
+        d.qpos[qr + 3 : qr + 7] = quat
+        d.qpos[self._qpos_j["steer"]] = delta
+        # Frame velocities: the rear contact moves at v along the heading, the frame yaws at
+        # psi_dot = v tan(delta) / p (eq. 7.68) and rolls at phi_dot about its forward axis.
+        psi_dot = v * np.tan(delta) / self.params.p
+        heading = np.array([np.cos(psi), np.sin(psi), 0.0])
+        omega = psi_dot * np.array([0.0, 0.0, 1.0]) + phi_dot * heading  # world [rad/s]
+        d.qvel[dr : dr + 3] = v * heading + np.cross(omega, centre - contact)
+        d.qvel[dr + 3 : dr + 6] = R.T @ omega  # the free joint's angular velocity is local
+        d.qvel[self._dof_j["steer"]] = delta_dot
+        # Wheel spins: the material point of each tyre at its contact has zero velocity.
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        for body, joint in ((self._rear, "rear_wheel"), (self._front, "front_wheel")):
+            d.qvel[self._dof_j[joint]] = self._no_slip_spin(body)
+        self._v_sp = v
+        self._delta_sp = delta
+        self._update_rolling_radius()
+        self._set_ctrl(delta_dot)
+        self._touch = None
+        mujoco.mj_forward(m, d)
+
+    def _no_slip_spin(self, body: int) -> float:
+        """Hinge rate [rad/s] that makes the wheel's contact point still (least squares)."""
+        m, d = self.mjmodel, self.mjdata
+        axle = d.xmat[body].reshape(3, 3)[:, 1]
+        # MuJoCo's soft contact acts half-way into the penetration (sink < 0).
+        point = ground_contact(d.xpos[body], axle) + np.array([0.0, 0.0, 0.5 * self._sink])
+        jacp = np.zeros((3, m.nv))
+        mujoco.mj_jac(m, d, jacp, None, point, body)
+        vel = jacp @ d.qvel  # with this wheel's spin still at zero
+        w = np.cross(axle, point - d.xpos[body])  # contact velocity per unit spin
+        return float(-np.dot(vel, w) / np.dot(w, w))
+
+    def _set_ctrl(self, delta_dot: float) -> None:
+        ctrl = self.mjdata.ctrl
+        ctrl[self._act_drive] = self._v_sp / self._r_roll  # rear wheel rate [rad/s]
+        ctrl[self._act_steer] = self._delta_sp  # steering angle [rad]
+        ctrl[self._act_rate] = delta_dot  # steering rate [rad/s]
+
+    def _update_rolling_radius(self) -> None:
+        """Rolling radius [m] of the rear tyre at the present lean, for the speed servo."""
+        R = self.mjdata.xmat[self._frame]  # row-major 3 x 3: R[2, 1], R[2, 2] at 7, 8
+        phi = float(np.arctan2(R[7], R[8]))
+        self._r_roll = rolling_radius(self._r, self._w, phi) + 0.5 * self._sink
+
+    def advance(self, u: FloatArray, duration: float) -> None:
+        """Hold u = (v_dot, delta_dot) (2,) for `duration` [s], integrating the set-points.
+
+        The speed set-point becomes the rear wheel's rate set-point through the rolling radius
+        at the lean of the start of the call (updated once per call).
+        """
+        m, d = self.mjmodel, self.mjdata
+        self._update_rolling_radius()
+        v_dot, delta_dot = (float(s) for s in np.asarray(u, dtype=np.float64))
+        steps = max(1, round(duration / self.timestep))
+        dt = m.opt.timestep
+        allowed = self._allowed
+        for _ in range(steps):
+            self._v_sp += v_dot * dt
+            self._delta_sp += delta_dot * dt
+            self._set_ctrl(delta_dot)
+            mujoco.mj_step(m, d)
+            if self._touch is None and not allowed[d.contact.geom[: d.ncon]].all():
+                pair = d.contact.geom[: d.ncon]
+                g = int(pair[~allowed[pair]][0])
+                self._touch = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+
+    def _frame_kinematics(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Rear contact (3,), the velocity (3,) of the frame point there, and R (3 x 3)."""
+        d = self.mjdata
+        R = d.xmat[self._frame].reshape(3, 3)
+        centre = d.xpos[self._frame]
+        contact = ground_contact(d.xpos[self._rear], d.xmat[self._rear].reshape(3, 3)[:, 1])
+        dr = self._dof_root
+        omega = R @ d.qvel[dr + 3 : dr + 6]  # world angular velocity [rad/s]
+        vel = d.qvel[dr : dr + 3] + np.cross(omega, contact - centre)
+        return contact, np.asarray(vel), R
+
+    def state(self) -> FloatArray:
+        """Paper state (7,): rear contact x, y, heading, roll, roll rate, speed, steering."""
+        d = self.mjdata
+        contact, vel, R = self._frame_kinematics()
+        psi, theta, phi = yaw_pitch_roll(R)
+        dr = self._dof_root
+        wx, wy, wz = d.qvel[dr + 3 : dr + 6]  # body-frame angular velocity [rad/s]
+        phi_dot = wx + (wy * np.sin(phi) + wz * np.cos(phi)) * np.tan(theta)  # Z-Y-X rates
+        v = vel[0] * np.cos(psi) + vel[1] * np.sin(psi)
+        delta = d.qpos[self._qpos_j["steer"]]
+        return np.array([contact[0], contact[1], psi, phi, phi_dot, v, delta])
+
+    def planar_velocity(self) -> FloatArray:
+        """(x_dot, y_dot) [m/s] of the rear frame's point at the rear contact."""
+        return np.asarray(self._frame_kinematics()[1][:2].copy())
+
+    def failure(self) -> str | None:
+        """None while the bike is up, else why not: NaN, a non-tyre ground contact (latched
+        since reset), or |roll| > 1 rad."""
+        d = self.mjdata
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            return "state is not finite"
+        if self._touch is not None:
+            return f"{self._touch} touched the ground"
+        phi = yaw_pitch_roll(d.xmat[self._frame].reshape(3, 3))[2]
+        if abs(phi) > 1.0:
+            return f"roll {phi:+.2f} rad exceeds 1 rad"
+        return None
+
+    def body_poses(self) -> tuple[FloatArray, FloatArray] | None:
+        """World positions (nbody-1 x 3) and wxyz quaternions (nbody-1 x 4), world left out."""
+        d = self.mjdata
+        return np.array(d.xpos[1:]), np.array(d.xquat[1:])
