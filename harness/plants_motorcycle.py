@@ -31,11 +31,15 @@ _SETTLE_STEPS = 300  # physics steps standing still to measure the tyres' static
 # ----------------------------------------------------------------------------- geometry
 
 
-def yaw_roll_matrix(psi: float, phi: float) -> FloatArray:
-    """R = Rz(psi) Rx(phi) (3 x 3): heading psi, roll phi about the forward axis, no pitch."""
-    cp, sp = np.cos(psi), np.sin(psi)
-    cr, sr = np.cos(phi), np.sin(phi)
-    return np.array([[cp, -sp * cr, sp * sr], [sp, cp * cr, -cp * sr], [0.0, sr, cr]])
+def euler_zyx_matrix(psi: float, theta: float, phi: float) -> FloatArray:
+    """R = Rz(psi) Ry(theta) Rx(phi) (3 x 3): heading, pitch, roll about the forward axis."""
+    cz, sz = np.cos(psi), np.sin(psi)
+    cy, sy = np.cos(theta), np.sin(theta)
+    cx, sx = np.cos(phi), np.sin(phi)
+    Rz = np.array([[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]])
+    Ry = np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]])
+    return np.asarray(Rz @ Ry @ Rx)
 
 
 def yaw_pitch_roll(R: FloatArray) -> tuple[float, float, float]:
@@ -57,11 +61,6 @@ def ground_contact(centre: FloatArray, axle: FloatArray) -> FloatArray:
     down = np.array([0.0, 0.0, -1.0]) + a[2] * a  # -e_z minus its component along a
     down /= np.linalg.norm(down)
     return np.asarray(centre + (centre[2] / -down[2]) * down)
-
-
-def resting_centre_height(r: float, half_width: float, phi: float) -> float:
-    """Height [m] of an ellipsoid tyre's centre (half-sizes r, w, r) resting at lean phi."""
-    return float(np.hypot(r * np.cos(phi), half_width * np.sin(phi)))
 
 
 def rolling_radius(r: float, half_width: float, phi: float) -> float:
@@ -161,6 +160,9 @@ class MujocoMotorcyclePlant:
         self._act_steer = oid(mujoco.mjtObj.mjOBJ_ACTUATOR, "steer_pos")
         self._act_rate = oid(mujoco.mjtObj.mjOBJ_ACTUATOR, "steer_vel")
         rear_tyre = oid(mujoco.mjtObj.mjOBJ_GEOM, "rear_tyre")
+        self._rear_tyre = rear_tyre
+        self._front_tyre = oid(mujoco.mjtObj.mjOBJ_GEOM, "front_tyre")
+        self._pitch0 = 0.0  # frame pitch set by the last reset [rad]
         self._r = float(m.geom_size[rear_tyre, 0])  # rear tyre radius [m]
         self._w = float(m.geom_size[rear_tyre, 1])  # rear tyre half-width [m]
         # Geoms allowed to touch: the tyres and the ground itself.
@@ -221,34 +223,44 @@ class MujocoMotorcyclePlant:
     def reset(self, x0: FloatArray, u0: FloatArray) -> None:
         """Place the bike at paper state x0 (7,), steering at rate u0[1], tyres on the ground.
 
-        The rear contact is put at (x, y), the frame at heading psi and roll phi (no pitch),
-        rolling at v without slip, yawing at v tan(delta) / p, rolling over at phi_dot.
+        The rear contact is put at (x, y) and the frame at heading psi and roll phi; the frame's
+        pitch is solved so that the front tyre rests on the ground as the rear one does (it is
+        zero unless the bike is both leaned and steered, or the steering axis is tilted). The
+        rear contact rolls at v, the frame rolls over at phi_dot and yaws at the rate that lets
+        the front tyre roll without side slip (close to v tan(delta) / p, eq. 7.68), and each
+        wheel spins so that its contact point is still.
         """
         m, d = self.mjmodel, self.mjdata
         x, y, psi, phi, phi_dot, v, delta = (float(s) for s in np.asarray(x0, dtype=np.float64))
         delta_dot = float(np.asarray(u0, dtype=np.float64)[1])
         mujoco.mj_resetData(m, d)
-        R = yaw_roll_matrix(psi, phi)
-        contact = np.array([x, y, 0.0])
-        height = resting_centre_height(self._r, self._w, phi) + self._sink
-        centre = contact + (height / np.cos(phi)) * R[:, 2]  # rear axle = frame origin
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, R.reshape(-1))
-        qr, dr = self._qpos_root, self._dof_root
-        d.qpos[qr : qr + 3] = centre
-        d.qpos[qr + 3 : qr + 7] = quat
         d.qpos[self._qpos_j["steer"]] = delta
-        # Frame velocities: the rear contact moves at v along the heading, the frame yaws at
-        # psi_dot = v tan(delta) / p (eq. 7.68) and rolls at phi_dot about its forward axis.
-        psi_dot = v * np.tan(delta) / self.params.p
+        contact = np.array([x, y, 0.0])
+        theta = self._solve_pitch(contact, psi, phi)  # leaves the bike placed at theta
+        mujoco.mj_comPos(m, d)  # for the Jacobians below
+        R = d.xmat[self._frame].reshape(3, 3).copy()
+        centre = d.xpos[self._frame].copy()
+        # Z-Y-X Euler rates -> world angular velocity, with theta_dot = 0 [rad/s].
         heading = np.array([np.cos(psi), np.sin(psi), 0.0])
-        omega = psi_dot * np.array([0.0, 0.0, 1.0]) + phi_dot * heading  # world [rad/s]
-        d.qvel[dr : dr + 3] = v * heading + np.cross(omega, centre - contact)
-        d.qvel[dr + 3 : dr + 6] = R.T @ omega  # the free joint's angular velocity is local
+        roll_axis = R[:, 0]  # Rz(psi) Ry(theta) e_x
+        axle = R[:, 1]
+        rolling = np.array([axle[1], -axle[0], 0.0])  # rear tyre's rolling direction
+        rolling *= 1.0 / np.dot(rolling, heading)  # scaled so that its heading part is 1
         d.qvel[self._dof_j["steer"]] = delta_dot
+        self._set_frame_velocity(centre, contact, R, v * rolling, 0.0, phi_dot, roll_axis)
+        # Yaw rate: the front contact's side velocity is affine in psi_dot; solve it to zero.
+        front = self._front
+        a_f = d.xmat[front].reshape(3, 3)[:, 1]
+        side = np.array([a_f[0], a_f[1], 0.0])
+        point = ground_contact(d.xpos[front], a_f)
+        jacp = np.zeros((3, m.nv))
+        mujoco.mj_jac(m, d, jacp, None, point, front)
+        s0 = float(np.dot(jacp @ d.qvel, side))
+        self._set_frame_velocity(centre, contact, R, v * rolling, 1.0, phi_dot, roll_axis)
+        s1 = float(np.dot(jacp @ d.qvel, side))
+        psi_dot = -s0 / (s1 - s0) if s1 != s0 else v * np.tan(delta) / self.params.p
+        self._set_frame_velocity(centre, contact, R, v * rolling, psi_dot, phi_dot, roll_axis)
         # Wheel spins: the material point of each tyre at its contact has zero velocity.
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
         for body, joint in ((self._rear, "rear_wheel"), (self._front, "front_wheel")):
             d.qvel[self._dof_j[joint]] = self._no_slip_spin(body)
         self._v_sp = v
@@ -256,7 +268,71 @@ class MujocoMotorcyclePlant:
         self._update_rolling_radius()
         self._set_ctrl(delta_dot)
         self._touch = None
+        self._pitch0 = theta
         mujoco.mj_forward(m, d)
+
+    def _tyre_bottom(self, geom: int) -> float:
+        """Height [m] of the lowest point of an ellipsoid tyre (after mj_kinematics)."""
+        d = self.mjdata
+        Rg = d.geom_xmat[geom].reshape(3, 3)
+        return float(d.geom_xpos[geom, 2] - np.linalg.norm(self.mjmodel.geom_size[geom] * Rg[2]))
+
+    def _place(self, contact: FloatArray, psi: float, theta: float, phi: float) -> None:
+        """Frame at R = Rz(psi) Ry(theta) Rx(phi), rear tyre sunk by `sink` with its (thin-disc)
+        contact at `contact`; runs mj_kinematics."""
+        m, d = self.mjmodel, self.mjdata
+        R3 = euler_zyx_matrix(psi, theta, phi)
+        q = np.zeros(4)
+        mujoco.mju_mat2Quat(q, R3.reshape(-1))
+        axle = R3[:, 1]
+        down = np.array([0.0, 0.0, -1.0]) + axle[2] * axle
+        down /= np.linalg.norm(down)
+        # The rear wheel geom shares the frame's orientation up to a spin about the axle,
+        # under which the ellipsoid (r, w, r) is symmetric.
+        half = np.linalg.norm(m.geom_size[self._rear_tyre] * R3[2])
+        height = half + self._sink  # rear centre height [m]
+        qr = self._qpos_root
+        d.qpos[qr : qr + 3] = contact + (height / down[2]) * down  # down[2] < 0
+        d.qpos[qr + 3 : qr + 7] = q
+        mujoco.mj_kinematics(m, d)
+
+    def _solve_pitch(self, contact: FloatArray, psi: float, phi: float) -> float:
+        """Pitch [rad] that puts the front tyre's bottom level with the rear's (secant)."""
+
+        def gap(theta: float) -> float:
+            self._place(contact, psi, theta, phi)
+            return self._tyre_bottom(self._front_tyre) - self._tyre_bottom(self._rear_tyre)
+
+        t0, g0 = 0.0, gap(0.0)
+        if abs(g0) < 1e-12:
+            return 0.0
+        t1 = 1e-3
+        g1 = gap(t1)
+        for _ in range(8):
+            if g1 == g0 or abs(g1) < 1e-12:
+                break
+            t0, t1, g0 = t1, t1 - g1 * (t1 - t0) / (g1 - g0), g1
+            g1 = gap(t1)
+        if abs(g1) > 1e-9:
+            raise RuntimeError(f"front tyre cannot rest on the ground (gap {g1:.2e} m)")
+        return t1
+
+    def _set_frame_velocity(
+        self,
+        centre: FloatArray,
+        contact: FloatArray,
+        R: FloatArray,
+        v_contact: FloatArray,
+        psi_dot: float,
+        phi_dot: float,
+        roll_axis: FloatArray,
+    ) -> None:
+        """Free-joint velocity from the rear contact's velocity (3,) and the Euler rates."""
+        d = self.mjdata
+        dr = self._dof_root
+        omega = psi_dot * np.array([0.0, 0.0, 1.0]) + phi_dot * roll_axis  # world [rad/s]
+        d.qvel[dr : dr + 3] = v_contact + np.cross(omega, centre - contact)
+        d.qvel[dr + 3 : dr + 6] = R.T @ omega  # the free joint's angular velocity is local
 
     def _no_slip_spin(self, body: int) -> float:
         """Hinge rate [rad/s] that makes the wheel's contact point still (least squares)."""
@@ -303,6 +379,8 @@ class MujocoMotorcyclePlant:
                 pair = d.contact.geom[: d.ncon]
                 g = int(pair[~allowed[pair]][0])
                 self._touch = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+        # mj_step leaves xpos / xmat at the start of its last step: bring them to qpos.
+        mujoco.mj_kinematics(m, d)
 
     def _frame_kinematics(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Rear contact (3,), the velocity (3,) of the frame point there, and R (3 x 3)."""

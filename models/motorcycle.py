@@ -91,7 +91,8 @@ def jacobians(x: FloatArray, u: FloatArray, p: MotorcycleParams) -> tuple[FloatA
     A[2, 6] = v * dsigma  # d/dx7 = x6 / (p cos^2 x7)
     # Row 4: x4_dot = x5.
     A[3, 4] = 1.0
-    # Row 5: d/dx4 = (1/h) { g cos x4 - sin x4 [K + M] + cos x4 dK/dx4 }, dK/dx4 = h sigma^2 x6^2 cos x4.
+    # Row 5: d/dx4 = (1/h) { g cos x4 - sin x4 [K + M] + cos x4 dK/dx4 },
+    #        dK/dx4 = h sigma^2 x6^2 cos x4.
     A[4, 3] = (g * c4 - s4 * (K + M) + c4 * h * sigma**2 * v**2 * c4) / h
     # d/dx6 = (1/h) cos x4 [ 2 sigma x6 (1 + h sigma sin x4) + b u2 / (p cos^2 x7) ].
     A[4, 5] = c4 * (2.0 * sigma * v * (1.0 + h * sigma * s4) + b * u2 / (P * c7**2)) / h
