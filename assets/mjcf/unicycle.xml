@@ -18,9 +18,13 @@
     <!-- Nothing collides unless it says so. -->
     <geom contype="0" conaffinity="0" condim="3" friction="1 0.005 0.0001"/>
     <default class="tyre">
-      <!-- Ellipsoid tyre: one contact point, no scrub in turns; stiff contact for low creep. -->
+      <!-- Ellipsoid tyre: one contact point, no scrub in turns; stiff contact for low creep.
+           MuJoCo mixes the solref of the two geoms of a contact, so the ground carries the
+           same 2 ms time constant (2x the physics step). Measured on the on-reference circle:
+           ground at the default 0.02 s gave a steady heading error of 2.8 mrad (side slip),
+           0.004 s on both 0.79 mrad, 0.002 s on both 0.28 mrad. -->
       <geom type="ellipsoid" size="0.1 0.02 0.1" contype="1" conaffinity="0" condim="3"
-            friction="1 0.005 0.0001" solref="0.004 1" rgba="0.15 0.15 0.15 1"/>
+            friction="1 0.005 0.0001" solref="0.002 1" rgba="0.15 0.15 0.15 1"/>
     </default>
     <default class="caster">
       <!-- Frictionless ball: priority="1" makes its condim / friction win the pair. -->
@@ -36,8 +40,9 @@
 
   <worldbody>
     <light pos="0 0 4" dir="0 0 -1" directional="true"/>
+    <!-- Same contact time constant as the tyres (see the tyre class). -->
     <geom name="ground" type="plane" size="0 0 0.05" contype="1" conaffinity="1"
-          friction="1 0.005 0.0001" rgba="0.85 0.85 0.8 1"/>
+          friction="1 0.005 0.0001" solref="0.002 1" rgba="0.85 0.85 0.8 1"/>
 
     <body name="chassis" pos="0 0 0.1">
       <freejoint name="root"/>
