@@ -257,7 +257,10 @@ class ParkingReference:
         omega2 = k * s2 * qd / (1.0 + slope**2)  # d/dt atan(k S'(q))
         ph1 = t < T1
         z = np.zeros_like(t)
-        pick = lambda a, b: np.where(ph1, a, b)  # noqa: E731
+
+        def pick(a: FloatArray, b: FloatArray) -> FloatArray:
+            return np.asarray(np.where(ph1, a, b), dtype=np.float64)
+
         return (
             pick(x1, x2),
             pick(z, y2),

@@ -17,7 +17,7 @@ modules share:
   d2tau/ds2 = -(c'.c'')/|c'|^4) at those nodes. The motion r(t) = c(tau(v t)) and its time
   derivatives are exact derivatives of that interpolant, so a reference built on them is
   exactly consistent with its own feedforward; the speed |r'(t)| equals v to the
-  interpolation error (measured below 1e-9 relative on the paths of this project).
+  interpolation error (measured: at most 1.3e-8 relative, on the unicycle's eight).
 """
 
 from __future__ import annotations
@@ -112,9 +112,14 @@ class PlanarCurve(Protocol):
     knots, blend ends), where the timing table puts nodes; () if it is smooth.
     """
 
-    tau_start: float
-    tau_end: float
-    periodic: bool
+    @property
+    def tau_start(self) -> float: ...
+
+    @property
+    def tau_end(self) -> float: ...
+
+    @property
+    def periodic(self) -> bool: ...
 
     @property
     def breaks(self) -> tuple[float, ...]: ...
@@ -201,7 +206,8 @@ class ConstantSpeedTiming:
     nodes_s: (K+1,) arc length at the nodes; tau_of_s: quintic Hermite tau(s);
     heading: (K+1,) unwrapped tangent angle at the nodes [rad]; length: arc length of the
     table [m] (one period if periodic); tau_period: parameter period; turns: tangent
-    winding per period [rad]; slope_start / slope_end: dtau/ds beyond the table (open curves).
+    winding per period [rad]; slope_start / slope_end: dtau/ds beyond the table (open curves);
+    break_s: arc length at the curve's interior breaks [m].
     """
 
     tau_of_s: PiecewisePoly
@@ -214,6 +220,7 @@ class ConstantSpeedTiming:
     slope_end: float
     tau_start: float
     tau_end: float
+    break_s: tuple[float, ...] = ()
 
 
 def constant_speed_timing(curve: PlanarCurve, *, spacing: float = 0.05) -> ConstantSpeedTiming:
@@ -240,6 +247,7 @@ def constant_speed_timing(curve: PlanarCurve, *, spacing: float = 0.05) -> Const
     dtau = 1.0 / n1  # dtau/ds
     ddtau = -np.einsum("ij,ij->i", c1, c2) / n1**4  # d2tau/ds2
     heading = np.unwrap(np.arctan2(c1[:, 1], c1[:, 0]))
+    break_s = tuple(float(s[np.argmin(np.abs(tau - b))]) for b in edges[1:-1])
     return ConstantSpeedTiming(
         tau_of_s=quintic_hermite(s, tau, dtau, ddtau),
         heading=heading,
@@ -251,6 +259,7 @@ def constant_speed_timing(curve: PlanarCurve, *, spacing: float = 0.05) -> Const
         slope_end=float(dtau[-1]),
         tau_start=t0,
         tau_end=t1,
+        break_s=break_s,
     )
 
 

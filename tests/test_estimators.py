@@ -1,0 +1,373 @@
+"""EKF, derivative-free KF, H-infinity KF and UKF on a simulated unicycle (and a 7-state model).
+
+The unicycle drives a circle (R = 2 m, 1 m/s) on the paper-model plant, its wheels
+slightly noisy (seeded); GPS measures (x, y) with std 0.05 m at 100 Hz for 20 s.
+Measured here (seed 0, RMSE over t > 2 s; position = both axes together):
+  ekf   position 0.027 m, heading 0.027 rad
+  hinf  (theta = 0.01) position 0.027 m, heading 0.029 rad
+  ukf   position 0.027 m, heading 0.027 rad
+  dkf   position 0.013 m, heading 0.031 rad, velocity 0.054 m/s
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+import pytest
+
+from estimators.base import Estimator
+from estimators.dkf import (
+    DerivativeFreeKF,
+    check_channels,
+    flat_to_pose,
+    fuse_heading,
+    velocity_heading,
+)
+from estimators.ekf import EKF, ekf_predict, ekf_update, process_noise
+from estimators.hinf_kf import HInfinityKF
+from estimators.ukf import UKF, angle_aware_mean
+from harness.plants import ModelPlant
+from models.base import FloatArray, Model, wrap_angle
+from models.errors import EstimatorError
+from models.unicycle import unicycle_model
+
+DT = 0.01  # filter / sensor period [s]
+GPS_STD = 0.05  # [m]
+MEAS_STD = np.array([GPS_STD, GPS_STD, 0.05])
+UNI = unicycle_model()
+XY = np.array([0, 1])
+
+
+@dataclass(frozen=True)
+class Log:
+    x: FloatArray  # (N x 3) true state at the sensor instants
+    vel: FloatArray  # (N x 2) true planar velocity
+    u: FloatArray  # (N x 2) input the filter is told (the plant got it plus wheel noise)
+    z: FloatArray  # (N x 2) GPS samples
+
+
+def simulate(
+    u_of_t: Callable[[float], FloatArray],
+    *,
+    x0: FloatArray,
+    seed: int,
+    duration: float = 20.0,
+    wheel_std: float = 0.02,
+) -> Log:
+    rng = np.random.default_rng(seed)
+    plant = ModelPlant(UNI, timestep=0.002)
+    plant.reset(x0, u_of_t(0.0))
+    n = round(duration / DT)
+    xs, vels, us, zs = [], [], [], []
+    for k in range(n):
+        u = u_of_t(k * DT)
+        x = plant.state()
+        xs.append(x)
+        zs.append(x[:2] + GPS_STD * rng.standard_normal(2))
+        us.append(u)
+        plant.advance(u + wheel_std * rng.standard_normal(2), DT)
+        vels.append(plant.planar_velocity())
+    return Log(np.array(xs), np.array(vels), np.array(us), np.array(zs))
+
+
+@cache
+def circle_log(seed: int = 0) -> Log:
+    return simulate(lambda t: np.array([1.0, 0.5]), x0=np.zeros(3), seed=seed)
+
+
+def run_filter(est: Estimator, log: Log, *, x0_offset=(0.1, -0.1, 0.1)) -> tuple[FloatArray, ...]:
+    """Estimates (N x 3) and velocity estimates (N x 2) over the log (update, then predict)."""
+    est.reset(log.x[0] + np.array(x0_offset), np.diag([0.1**2, 0.1**2, 0.1**2]))
+    xh, vh = [], []
+    for k in range(len(log.z)):
+        b = est.update(log.z[k], XY)
+        xh.append(b.x)
+        vh.append(b.velocity if b.velocity is not None else np.full(2, np.nan))
+        est.predict(log.u[k], DT)
+    return np.array(xh), np.array(vh)
+
+
+FILTERS: dict[str, Callable[[], Estimator]] = {
+    "ekf": lambda: EKF(model=UNI, meas_std=MEAS_STD),
+    "hinf": lambda: HInfinityKF(model=UNI, meas_std=MEAS_STD, theta=0.01),
+    "ukf": lambda: UKF(model=UNI, meas_std=MEAS_STD),
+    "dkf": lambda: DerivativeFreeKF(model=UNI, meas_std=MEAS_STD),
+}
+
+
+def rmse(xh: FloatArray, log: Log) -> tuple[float, float]:
+    e = xh - log.x
+    e[:, 2] = wrap_angle(e[:, 2])
+    late = slice(len(e) // 10, None)
+    return float(np.sqrt(np.mean(e[late, :2] ** 2))), float(np.sqrt(np.mean(e[late, 2] ** 2)))
+
+
+@pytest.mark.parametrize("name", sorted(FILTERS))
+def test_filter_beats_gps_noise(name: str) -> None:
+    log = circle_log()
+    xh, vh = run_filter(FILTERS[name](), log)
+    pos, heading = rmse(xh, log)
+    raw = float(np.sqrt(np.mean((log.z - log.x[:, :2])[len(log.z) // 10 :] ** 2)))
+    assert 0.045 < raw < 0.055  # the GPS noise really is 0.05 m
+    assert pos < 0.6 * GPS_STD  # measured 0.027 (ekf, hinf, ukf), 0.013 (dkf)
+    assert heading < 0.05  # measured 0.027 (ekf, ukf), 0.029 (hinf), 0.031 (dkf) [rad]
+    if name == "dkf":
+        late = slice(len(vh) // 10, None)
+        vel = float(np.sqrt(np.mean((vh - log.vel)[late] ** 2)))
+        assert vel < 0.08  # measured 0.053 m/s
+
+
+@pytest.mark.parametrize("name", sorted(FILTERS))
+def test_same_seed_same_estimates(name: str) -> None:
+    log = circle_log()
+    a, va = run_filter(FILTERS[name](), log)
+    b, vb = run_filter(FILTERS[name](), log)
+    assert np.array_equal(a, b) and np.array_equal(va, vb, equal_nan=True)
+    other = simulate(lambda t: np.array([1.0, 0.5]), x0=np.zeros(3), seed=1, duration=2.0)
+    assert not np.array_equal(other.z, circle_log().z[: len(other.z)])
+
+
+def test_ekf_equals_filterpy_functional_twin_across_the_wrap() -> None:
+    """The EKF object (filterpy's ExtendedKalmanFilter) vs filterpy's functional predict/update.
+
+    Heading measured too, starting near +pi and turning left, so heading and innovation wrap.
+    """
+    x0 = np.array([0.0, 0.0, np.pi - 0.05])
+    log = simulate(lambda t: np.array([1.0, 0.5]), x0=x0, seed=3, duration=3.0)
+    rng = np.random.default_rng(4)
+    th_meas = wrap_angle(log.x[:, 2] + 0.05 * rng.standard_normal(len(log.z)))
+    ekf = EKF(model=UNI, meas_std=MEAS_STD, process_var=[0.1, 0.1, 0.05])
+    P0 = np.diag([0.01, 0.01, 0.04])
+    x, P = ekf.reset(x0, P0).x, P0
+    mask = np.array([False, False, True])
+    Q = process_noise([0.1, 0.1, 0.05], 3, DT)
+    wrapped = 0
+    for k in range(len(log.z)):
+        z = np.array([*log.z[k], th_meas[k]])
+        idx = np.array([0, 1, 2]) if k % 3 else np.array([2, 0])  # channels vary by step
+        b = ekf.update(z[idx], idx)
+        x, P = ekf_update(x, P, z[idx], idx, np.diag(MEAS_STD[idx] ** 2), mask)
+        assert np.max(np.abs(b.x - x)) < 1e-12 and np.max(np.abs(b.P - P)) < 1e-12
+        wrapped += int(abs(b.x[2]) > 3.0 and np.sign(b.x[2]) != np.sign(x0[2]))
+        b = ekf.predict(log.u[k], DT)
+        x, P = ekf_predict(UNI, x, P, log.u[k], DT, Q)
+        assert np.max(np.abs(b.x - x)) < 1e-12 and np.max(np.abs(b.P - P)) < 1e-12
+    assert wrapped > 0  # the heading did cross +-pi
+    assert abs(wrap_angle(b.x[2] - log.x[-1, 2])) < 0.1
+
+
+@pytest.mark.parametrize("name", ["ekf", "hinf", "ukf"])
+def test_heading_innovation_is_wrapped(name: str) -> None:
+    est = FILTERS[name]()
+    prior = est.reset(np.array([0.0, 0.0, np.pi - 0.01]), np.diag([0.01, 0.01, 0.01]))
+    post = est.update(np.array([-np.pi + 0.01]), np.array([2]))  # 0.02 rad ahead, across +-pi
+    step = float(wrap_angle(post.x[2] - prior.x[2]))
+    # K = (1/R) / (1/P - theta + 1/R) = 0.8 at theta = 0, of the wrapped innovation 0.02 rad
+    theta = getattr(est, "theta", 0.0)
+    gain = (1 / 0.05**2) / (1 / 0.01 - theta + 1 / 0.05**2)
+    assert step == pytest.approx(gain * 0.02, rel=1e-6)
+    assert -np.pi <= post.x[2] < np.pi
+
+
+@pytest.mark.parametrize("name", sorted(FILTERS))
+def test_empty_idx_leaves_belief_unchanged(name: str) -> None:
+    est = FILTERS[name]()
+    est.reset(np.array([1.0, 2.0, 0.3]), np.eye(3) * 0.01)
+    before = est.predict(np.array([1.0, 0.2]), DT)
+    after = est.update(np.zeros(0), np.zeros(0, dtype=int))
+    assert np.array_equal(before.x, after.x) and np.array_equal(before.P, after.P)
+
+
+def test_slow_gps_still_helps() -> None:
+    """GPS at 10 Hz (idx empty at 9 of 10 steps): the EKF still beats one GPS sample."""
+    log = circle_log()
+    ekf = EKF(model=UNI, meas_std=MEAS_STD)
+    ekf.reset(log.x[0], np.eye(3) * 0.01)
+    xh = []
+    for k in range(len(log.z)):
+        idx = XY if k % 10 == 0 else np.zeros(0, dtype=int)
+        xh.append(ekf.update(log.z[k][idx], idx).x)
+        ekf.predict(log.u[k], DT)
+    pos, heading = rmse(np.array(xh), log)
+    assert pos < GPS_STD and heading < 0.08  # measured 0.044 m, 0.042 rad
+
+
+def test_dkf_refuses_a_heading_channel() -> None:
+    with pytest.raises(EstimatorError, match="theta"):
+        DerivativeFreeKF(model=UNI, meas_std=MEAS_STD, measure=("x", "y", "theta"))
+    with pytest.raises(EstimatorError, match="theta"):
+        check_channels(UNI, ["theta"])
+    dkf = DerivativeFreeKF(model=UNI, meas_std=MEAS_STD)
+    dkf.reset(np.zeros(3), np.eye(3) * 0.01)
+    with pytest.raises(EstimatorError, match="theta"):
+        dkf.update(np.array([0.0, 0.0, 0.1]), np.array([0, 1, 2]))
+
+
+def test_dkf_heading_continuous_through_a_stop_and_reversal() -> None:
+    """Straight line at heading 0.7 rad, speed 1 -> 0 -> -1: the heading never flips by pi."""
+    heading = 0.7
+
+    def u_of_t(t: float) -> FloatArray:
+        return np.array([np.clip(1.0 - 0.25 * (t - 2.0), -1.0, 1.0), 0.0])  # 0 at t = 6 s
+
+    log = simulate(u_of_t, x0=np.array([0.0, 0.0, heading]), seed=5, duration=12.0)
+    dkf = DerivativeFreeKF(model=UNI, meas_std=MEAS_STD, process_var=0.01)
+    xh, vh = run_filter(dkf, log, x0_offset=(0.0, 0.0, 0.0))
+    err = np.abs(wrap_angle(xh[:, 2] - heading))
+    assert np.max(err) < 0.25  # measured 0.12, worst just after the stop
+    assert np.max(np.abs(np.diff(xh[:, 2]))) < 0.05  # measured 0.015: no jump at the reversal
+    moving = np.abs(log.u[:, 0]) > 0.5
+    assert np.sqrt(np.mean(err[moving] ** 2)) < 0.05  # measured 0.024
+    # the velocity estimate points backwards while reversing
+    back = log.u[:, 0] < -0.5
+    assert np.all(vh[back] @ np.array([np.cos(heading), np.sin(heading)]) < 0)
+
+
+def test_dkf_heading_pieces() -> None:
+    vel = np.array([-0.6, 0.8])  # |vel| = 1
+    P_vel = np.diag([0.04, 0.01])
+    th, var = velocity_heading(vel, P_vel, 1.0)
+    assert th == pytest.approx(np.arctan2(0.8, -0.6))
+    perp = np.array([-0.8, -0.6])
+    assert var == pytest.approx(perp @ P_vel @ perp)  # sigma_perp^2 / |vel|^2
+    th_back, _ = velocity_heading(vel, P_vel, -1.0)
+    assert abs(wrap_angle(th_back - th - np.pi)) < 1e-12
+    fused, fvar = fuse_heading(np.pi - 0.1, 0.01, -np.pi + 0.1, 0.03)  # across +-pi
+    assert fused == pytest.approx(float(wrap_angle(np.pi - 0.1 + 0.25 * 0.2)))
+    assert fvar == pytest.approx(0.0075)
+
+
+def test_dkf_pose_covariance_is_the_mapped_flat_covariance() -> None:
+    """J P4 J' with J the finite-difference Jacobian of (x, y, atan2(y_dot, x_dot))."""
+    rng = np.random.default_rng(9)
+    z = np.array([1.0, 0.8, -2.0, 0.6])
+    M = rng.standard_normal((4, 4))
+    P4 = M @ M.T * 0.01
+
+    def pose(zz: FloatArray) -> FloatArray:
+        return np.array([zz[0], zz[2], np.arctan2(zz[3], zz[1])])
+
+    eps = 1e-6
+    J = np.column_stack([(pose(z + e) - pose(z - e)) / (2 * eps) for e in np.eye(4) * eps])
+    expected = J @ P4 @ J.T
+    x, P = flat_to_pose(z, P4, 0.64, expected[2, 2], 0.05)
+    assert np.array_equal(x, [1.0, -2.0, 0.64])
+    assert np.max(np.abs(P - expected)) < 1e-9
+    _, P_small = flat_to_pose(z, P4, 0.64, 0.25 * expected[2, 2], 0.05)  # heading filter tighter
+    assert P_small[2, 2] == pytest.approx(0.25 * expected[2, 2])
+    assert P_small[0, 2] == pytest.approx(0.5 * expected[0, 2])  # correlation kept
+    assert np.linalg.eigvalsh(P_small)[0] > 0
+
+
+def test_angle_aware_mean_across_pi() -> None:
+    sig = np.array([[0.0, np.pi - 0.1], [1.0, -np.pi + 0.1], [2.0, np.pi - 0.1]])
+    w = np.array([0.25, 0.5, 0.25])
+    m = angle_aware_mean(sig, w, np.array([False, True]))
+    assert m[0] == pytest.approx(1.0)
+    assert abs(wrap_angle(m[1] - np.pi)) < 1e-12  # the naive weighted mean would be ~0
+
+
+# ---------------------------------------------------------------- a 7-state motorcycle-like model
+# DESIGN.md 3.5's corrected roll equation, written here so the generic filters are tested on
+# n = 7 independently of models/motorcycle.py. Jacobians by central differences.
+
+_P, _B, _H, _G = 1.4, 0.6, 0.55, 9.81
+
+
+def _moto_f(x: FloatArray, u: FloatArray) -> FloatArray:
+    _, _, psi, phi, phid, v, delta = x
+    sigma = np.tan(delta) / _P
+    psi_dd_u = u[0] * np.tan(delta) / _P + u[1] * v / (_P * np.cos(delta) ** 2)
+    phi_dd = (
+        _G * np.sin(phi)
+        + np.cos(phi) * ((1 + _H * sigma * np.sin(phi)) * sigma * v**2 + _B * psi_dd_u)
+    ) / _H
+    return np.array([v * np.cos(psi), v * np.sin(psi), v * sigma, phid, phi_dd, u[0], u[1]])
+
+
+def _fd_jacobians(x: FloatArray, u: FloatArray) -> tuple[FloatArray, FloatArray]:
+    eps = 1e-6
+    A = np.column_stack(
+        [(_moto_f(x + e, u) - _moto_f(x - e, u)) / (2 * eps) for e in np.eye(7) * eps]
+    )
+    B = np.column_stack(
+        [(_moto_f(x, u + e) - _moto_f(x, u - e)) / (2 * eps) for e in np.eye(2) * eps]
+    )
+    return A, B
+
+
+MOTO = Model(
+    name="motorcycle_like",
+    state_names=("x", "y", "psi", "phi", "phi_dot", "v", "delta"),
+    input_names=("v_dot", "delta_dot"),
+    angle_states=(2, 3, 6),
+    f=_moto_f,
+    jacobians=_fd_jacobians,
+)
+
+
+@cache
+def moto_log() -> tuple[FloatArray, FloatArray, FloatArray]:
+    """3 s at 5 m/s, roll held up by steering into the fall; (x, y, phi_dot) sensed."""
+    rng = np.random.default_rng(7)
+    x = np.array([0.0, 0.0, 0.0, 0.05, 0.0, 5.0, 0.0])
+    xs, us, zs = [], [], []
+    for _ in range(300):
+        delta_cmd = -(1.0 * x[3] + 0.2 * x[4])
+        u = np.array([0.0, 20.0 * (delta_cmd - x[6])])
+        xs.append(x)
+        us.append(u)
+        zs.append(x[[0, 1, 4]] + np.array([0.05, 0.05, 0.01]) * rng.standard_normal(3))
+        for _ in range(5):  # RK4 at 2 ms
+            h = DT / 5
+            k1 = _moto_f(x, u)
+            k2 = _moto_f(x + 0.5 * h * k1, u)
+            k3 = _moto_f(x + 0.5 * h * k2, u)
+            k4 = _moto_f(x + h * k3, u)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return np.array(xs), np.array(us), np.array(zs)
+
+
+@pytest.mark.parametrize("kind", ["ekf", "hinf", "ukf"])
+def test_generic_filters_on_seven_states(kind: str) -> None:
+    xs, us, zs = moto_log()
+    assert np.max(np.abs(xs[:, 3])) < 0.1  # the simulated vehicle stayed up
+    std = np.array([0.05, 0.05, 0.05, 0.05, 0.01, 0.1, 0.05])
+    q = np.array([1e-4, 1e-4, 1e-4, 1e-4, 1e-3, 1e-4, 1e-4])
+    est: Estimator = {
+        "ekf": lambda: EKF(model=MOTO, meas_std=std, process_var=q),
+        "hinf": lambda: HInfinityKF(model=MOTO, meas_std=std, process_var=q, theta=1e-3),
+        "ukf": lambda: UKF(model=MOTO, meas_std=std, process_var=q),
+    }[kind]()
+    x0 = xs[0] + np.array([0.0, 0.0, 0.0, -0.05, 0.0, 0.2, 0.0])  # roll and speed wrong
+    est.reset(x0, np.diag([0.01, 0.01, 0.01, 0.01, 0.01, 0.1, 0.01]))
+    idx = np.array([0, 1, 4])
+    err = []
+    for k in range(len(zs)):
+        b = est.update(zs[k], idx)
+        err.append(MOTO.error(b.x, xs[k]))
+        est.predict(us[k], DT)
+    e = np.abs(np.array(err))
+    late = slice(200, None)
+    assert (
+        np.max(e[late, 3]) < 0.01
+    )  # measured 0.0058: roll recovered from the gyro (0.05 at start)
+    assert np.max(e[late, 5]) < 0.05  # measured 0.012: speed recovered from the positions
+    assert np.sqrt(np.mean(e[late, :2] ** 2)) < 0.025  # measured 0.011 m
+
+
+def test_roll_is_lost_without_a_gyro() -> None:
+    """(x, y) only (DESIGN.md 3.6): roll variance explodes and the roll estimate goes wrong."""
+    xs, us, zs = moto_log()
+    std = np.array([0.05, 0.05, 0.05, 0.05, 0.01, 0.1, 0.05])
+    q = np.array([1e-4, 1e-4, 1e-4, 1e-4, 1e-3, 1e-4, 1e-4])
+    ekf = EKF(model=MOTO, meas_std=std, process_var=q)
+    ekf.reset(xs[0] + np.array([0, 0, 0, -0.05, 0, 0.2, 0]), np.diag([0.01] * 5 + [0.1, 0.01]))
+    for k in range(len(zs)):
+        b = ekf.update(zs[k][:2], XY)
+        ekf.predict(us[k], DT)
+    assert b.P[3, 3] > 10.0  # measured 163 rad^2 (started at 0.01)
+    assert abs(b.x[3] - xs[-1][3]) > 0.1  # measured 1.8 rad
