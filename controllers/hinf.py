@@ -90,6 +90,7 @@ class HinfController:
         solver: Method = "fast",
         u_min: Sequence[float] | None = None,
         u_max: Sequence[float] | None = None,
+        feedforward_lead: float = 0.0,
     ) -> None:
         n, m = model.n, model.m
         if not r > 0.0:
@@ -115,6 +116,10 @@ class HinfController:
         self.Q = np.diag(qa)
         self.L = L
         self.feedforward = feedforward
+        # The input is held for one control period Ts (zero-order hold); evaluating the
+        # feedforward u* at t + Ts/2 (the midpoint rule) makes the held input move the
+        # model along the reference to second order in Ts instead of first.
+        self.feedforward_lead = float(feedforward_lead)
         self.on_infeasible: OnInfeasible = on_infeasible
         self.rho_margin = float(rho_margin)
         self.solver: Method = solver
@@ -167,7 +172,8 @@ class HinfController:
         if not rho_used <= self._rho_max:  # also replaces the initial nan
             self._rho_max = rho_used
         e = self.model.error(x, ref.state(t))
-        u = hinf_input(B, P, e, r=self.r, u_ref=ref.input(t) if self.feedforward else None)
+        u_ref = ref.input(t + self.feedforward_lead) if self.feedforward else None
+        u = hinf_input(B, P, e, r=self.r, u_ref=u_ref)
         if self.u_min is not None or self.u_max is not None:
             u = np.clip(u, self.u_min, self.u_max)
         self._u_prev = u
@@ -219,6 +225,7 @@ class LqrController(HinfController):
         solver: Method = "fast",
         u_min: Sequence[float] | None = None,
         u_max: Sequence[float] | None = None,
+        feedforward_lead: float = 0.0,
     ) -> None:
         if on_infeasible not in ("error", "hold"):
             raise ValueError(f"on_infeasible must be error|hold for LQR, got {on_infeasible!r}")
@@ -232,6 +239,7 @@ class LqrController(HinfController):
             solver=solver,
             u_min=u_min,
             u_max=u_max,
+            feedforward_lead=feedforward_lead,
         )
 
 

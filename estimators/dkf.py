@@ -42,6 +42,7 @@ from models.base import FloatArray, Model, wrap_angle
 from models.belief import Belief
 from models.errors import EstimatorError
 
+DEFAULT_ACCEL_INTENSITY = 0.05  # white-acceleration intensity per axis [m^2/s^3]
 MEASURABLE = ("x", "y")
 _ROWS = {0: 0, 1: 2}  # model state index (x, y) -> Brunovsky state index (x, y)
 
@@ -141,7 +142,7 @@ class DerivativeFreeKF:
         *,
         model: Model,
         meas_std: Sequence[float] | FloatArray,
-        process_var: float | Sequence[float] | FloatArray = 0.05,
+        process_var: float | Sequence[float] | FloatArray = DEFAULT_ACCEL_INTENSITY,
         measure: Sequence[str] = MEASURABLE,
         speed_min: float = 0.05,
         heading_var: float = 0.01,

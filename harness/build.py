@@ -122,18 +122,19 @@ def build_controller(scn: Scenario, model: Model) -> Controller:
                 on_infeasible=cc.on_infeasible,
                 rho_margin=cc.rho_margin,
                 solver=cc.solver,
+                feedforward_lead=0.5 / cc.rate_hz,
             )
         case "lqr":
-            from controllers.hinf import HinfController
+            from controllers.hinf import LqrController
 
-            return HinfController(
+            return LqrController(
                 model=model,
                 r=cc.r,
-                rho=float("inf"),
                 q=q,
                 feedforward=cc.feedforward,
-                on_infeasible="error",
+                on_infeasible="error" if cc.on_infeasible == "error" else "hold",
                 solver=cc.solver,
+                feedforward_lead=0.5 / cc.rate_hz,
             )
         case "flatness":
             from controllers.flatness import FlatnessController
@@ -147,27 +148,36 @@ def build_controller(scn: Scenario, model: Model) -> Controller:
 def build_estimator(scn: Scenario, model: Model, sensors: Sensors) -> Estimator | None:
     ec = scn.estimator
     meas_std = sensors.noise_std_by_state(model.n)
+    # None: each filter's own default (a per-second variance for the model-state
+    # filters; an acceleration intensity for the derivative-free filter).
+    from estimators.dkf import DEFAULT_ACCEL_INTENSITY
+    from estimators.ekf import DEFAULT_PROCESS_VAR
+
+    pv = DEFAULT_PROCESS_VAR if ec.process_var is None else ec.process_var
+    if isinstance(ec.process_var, list) and len(ec.process_var) != model.n and ec.kind != "dkf":
+        raise ValueError(f"estimator.process_var needs {model.n} entries, one per state")
     match ec.kind:
         case "none":
             return None
         case "ekf":
-            from estimators.ekf import Ekf
+            from estimators.ekf import EKF
 
-            return Ekf(model=model, meas_std=meas_std, process_var=ec.process_var)
+            return EKF(model=model, meas_std=meas_std, process_var=pv)
         case "dkf":
-            from estimators.dkf import Dkf
+            from estimators.dkf import DerivativeFreeKF
 
-            return Dkf(model=model, meas_std=meas_std, process_var=ec.process_var)
-        case "hinf":
-            from estimators.hinf_kf import HinfKalmanFilter
-
-            return HinfKalmanFilter(
-                model=model, meas_std=meas_std, process_var=ec.process_var, theta=ec.theta
+            accel = DEFAULT_ACCEL_INTENSITY if ec.process_var is None else ec.process_var
+            return DerivativeFreeKF(
+                model=model, meas_std=meas_std, measure=tuple(ec.measure), process_var=accel
             )
-        case "ukf":
-            from estimators.ukf import Ukf
+        case "hinf":
+            from estimators.hinf_kf import HInfinityKF
 
-            return Ukf(model=model, meas_std=meas_std, process_var=ec.process_var)
+            return HInfinityKF(model=model, meas_std=meas_std, process_var=pv, theta=ec.theta)
+        case "ukf":
+            from estimators.ukf import UKF
+
+            return UKF(model=model, meas_std=meas_std, process_var=pv)
     raise AssertionError(f"unhandled estimator {ec.kind}")
 
 

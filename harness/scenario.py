@@ -98,8 +98,11 @@ class EstimatorConfig(_Strict):
     """Standard deviation of each measured channel, in the channel's unit."""
     rate_hz: list[float] | None = None
     """Sample rate of each channel [Hz]; None: every control step."""
-    process_var: float = Field(1e-3, gt=0.0)
-    """Process noise variance per second of each state (the seed suggests 1e-3)."""
+    process_var: float | list[float] | None = None
+    """Process noise: variance per second of each state (one number, or one per state)
+    for ekf, hinf and ukf (0.1, their default, is the seed's 1e-3 per step at 100 Hz);
+    white-acceleration intensity [m^2/s^3] per axis for dkf (default 0.05).
+    None: the filter's default."""
     theta: float = Field(0.0, ge=0.0)
     """H-infinity Kalman filter only: the theta of eq. 7.115."""
     initial_std: float = Field(0.5, gt=0.0)
@@ -119,6 +122,9 @@ class EstimatorConfig(_Strict):
                 raise ValueError("estimator.rate_hz needs one rate per measured channel")
             if any(not (r > 0.0) for r in self.rate_hz):
                 raise ValueError("estimator.rate_hz entries must be positive")
+        pv = self.process_var
+        if pv is not None and any(not (v > 0.0) for v in (pv if isinstance(pv, list) else [pv])):
+            raise ValueError("estimator.process_var must be positive")
         if len(set(self.measure)) != len(self.measure):
             raise ValueError("estimator.measure lists a channel twice")
         return self
