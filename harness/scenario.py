@@ -10,10 +10,17 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
 
 from models import motorcycle, unicycle
 from models.errors import ScenarioError
@@ -23,6 +30,17 @@ MOTORCYCLE_PATHS = ("lane_change", "circle", "slalom", "overtake", "waypoints")
 STATE_NAMES = {"unicycle": unicycle.STATE_NAMES, "motorcycle": motorcycle.STATE_NAMES}
 
 
+def _not_bool(v: Any) -> Any:
+    # YAML reads yes/no/true/false as booleans; pydantic would take them as 1.0 / 0.0.
+    if isinstance(v, bool):
+        raise ValueError("Input should be a number, not a boolean")
+    return v
+
+
+Num = Annotated[float, BeforeValidator(_not_bool)]
+Int = Annotated[int, BeforeValidator(_not_bool)]
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -30,13 +48,13 @@ class _Strict(BaseModel):
 class PlantConfig(_Strict):
     kind: Literal["mujoco", "model"] = "mujoco"
     """mujoco: the MJCF vehicle; model: the paper's model integrated by RK4."""
-    timestep: float = Field(0.001, gt=0.0, le=0.01)
+    timestep: Num = Field(0.001, gt=0.0, le=0.01)
     """Physics step [s]."""
-    mass_scale: float = Field(1.0, gt=0.0, le=10.0)
+    mass_scale: Num = Field(1.0, gt=0.0, le=10.0)
     """True mass / nominal mass (Table 7.4: 1.3 = +30 %). The controller keeps the nominal model."""
-    trail: float = Field(0.0, ge=-0.3, le=0.3)
+    trail: Num = Field(0.0, ge=-0.3, le=0.3)
     """Motorcycle only: mechanical trail of the front fork [m]."""
-    head_angle: float = Field(0.0, ge=0.0, le=0.6)
+    head_angle: Num = Field(0.0, ge=0.0, le=0.6)
     """Motorcycle only: steering axis tilt from vertical [rad]."""
 
 
@@ -44,11 +62,11 @@ class ReferenceConfig(_Strict):
     path: str = "circle"
     """unicycle: circle | eight | curve | parking | waypoints;
     motorcycle: lane_change | circle | slalom | overtake | waypoints."""
-    speed: float = Field(1.0, gt=0.0, le=40.0)
+    speed: Num = Field(1.0, gt=0.0, le=40.0)
     """Nominal speed along the path [m/s]."""
-    size: float | None = Field(None, gt=0.0)
+    size: Num | None = Field(None, gt=0.0)
     """Characteristic size [m] (circle radius, eight half-width, ...); None: the path's default."""
-    waypoints: list[tuple[float, float]] | None = None
+    waypoints: list[tuple[Num, Num]] | None = None
     """With path: waypoints, the [x, y] points [m] smoothed into a C2 curve."""
 
     @model_validator(mode="after")
@@ -62,22 +80,22 @@ class ControllerConfig(_Strict):
     kind: Literal["hinf", "flatness", "lqr", "none"] = "hinf"
     """hinf: nonlinear H-infinity (Sect. 7.2.4); flatness: Sect. 7.3.2; lqr: rho -> infinity;
     none: no feedback, inputs held at the reference's feedforward."""
-    rate_hz: float = Field(100.0, gt=0.0, le=10000.0)
-    r: float = Field(0.1, gt=0.0)
+    rate_hz: Num = Field(100.0, gt=0.0, le=10000.0)
+    r: Num = Field(0.1, gt=0.0)
     """Input weight r of eq. 7.15."""
-    rho: float = Field(10.0, gt=0.0)
+    rho: Num = Field(10.0, gt=0.0)
     """Attenuation level rho of eq. 7.15."""
-    q: list[float] | None = None
+    q: list[Num] | None = None
     """Diagonal of Q in the model's state order; None: the vehicle's default."""
     feedforward: bool = True
     """False: the literal law u = -(1/r) B'P e of eq. 7.27 (no reference feedforward)."""
     on_infeasible: Literal["error", "hold", "raise_rho"] = "raise_rho"
-    rho_margin: float = Field(1.5, ge=1.0)
+    rho_margin: Num = Field(1.5, ge=1.0)
     """raise_rho uses the smallest feasible rho times this margin."""
     solver: Literal["fast", "scipy"] = "fast"
-    poles: tuple[float, float] = (-2.0, -3.0)
+    poles: tuple[Num, Num] = (-2.0, -3.0)
     """Flatness only: closed-loop poles of each double integrator (eq. 7.55) [1/s]."""
-    xi_min: float = Field(0.1, gt=0.0)
+    xi_min: Num = Field(0.1, gt=0.0)
     """Flatness only: smallest |xi| [m/s] before the singularity guard clamps it."""
 
     @model_validator(mode="after")
@@ -94,18 +112,18 @@ class EstimatorConfig(_Strict):
     """none: the controller sees the true state."""
     measure: list[str] = Field(default_factory=lambda: ["x", "y"])
     """Measured channels, by the model's state names."""
-    noise_std: list[float] = Field(default_factory=lambda: [0.02, 0.02])
+    noise_std: list[Num] = Field(default_factory=lambda: [0.02, 0.02])
     """Standard deviation of each measured channel, in the channel's unit."""
-    rate_hz: list[float] | None = None
+    rate_hz: list[Num] | None = None
     """Sample rate of each channel [Hz]; None: every control step."""
-    process_var: float | list[float] | None = None
+    process_var: Num | list[Num] | None = None
     """Process noise: variance per second of each state (one number, or one per state)
     for ekf, hinf and ukf (0.1, their default, is the seed's 1e-3 per step at 100 Hz);
     white-acceleration intensity [m^2/s^3] per axis for dkf (default 0.05).
     None: the filter's default."""
-    theta: float = Field(0.0, ge=0.0)
+    theta: Num = Field(0.0, ge=0.0)
     """H-infinity Kalman filter only: the theta of eq. 7.115."""
-    initial_std: float = Field(0.5, gt=0.0)
+    initial_std: Num = Field(0.5, gt=0.0)
     """Initial standard deviation of every state of the estimate."""
 
     @model_validator(mode="after")
@@ -133,7 +151,7 @@ class EstimatorConfig(_Strict):
 class DisturbanceConfig(_Strict):
     """External disturbances of the true plant (the seed's Table 7.2)."""
 
-    input_noise_std: list[float] | None = None
+    input_noise_std: list[Num] | None = None
     """Per-input standard deviation of white noise added to the applied input (seeded)."""
 
 
@@ -141,13 +159,13 @@ class Scenario(_Strict):
     name: str | None = None
     """Run name (output file stem); None: the file's stem."""
     vehicle: Literal["unicycle", "motorcycle"] = "unicycle"
-    duration: float = Field(40.0, gt=0.0, le=3600.0)
+    duration: Num = Field(40.0, gt=0.0, le=3600.0)
     """Simulated seconds."""
-    seed: int = Field(0, ge=0)
+    seed: Int = Field(0, ge=0)
     """The only source of randomness."""
     plant: PlantConfig = PlantConfig()
     reference: ReferenceConfig = ReferenceConfig()
-    initial_error: dict[str, float] = Field(default_factory=dict)
+    initial_error: dict[str, Num] = Field(default_factory=dict)
     """Offset of the true start from the reference, by state name."""
     controller: ControllerConfig = ControllerConfig()
     estimator: EstimatorConfig = EstimatorConfig()

@@ -99,6 +99,7 @@ def test_run_writes_outputs_and_is_deterministic(tmp_path: Path) -> None:
             m.pop(key)
         m.pop("recording")
         m.pop("arrays")
+        m["riccati"].pop("median_us")  # a wall-clock figure
         metrics.append(m)
     assert metrics[0] == metrics[1]  # bit-identical figures (JSON floats are exact reprs)
     m = metrics[0]
