@@ -12,9 +12,12 @@ from __future__ import annotations
 
 import gc
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -184,9 +187,100 @@ def format_riccati(results: dict[str, dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
-    print(format_riccati(bench_riccati()))
+TARGETS = {
+    "riccati_n3_ratio": (">=", 10.0),
+    "riccati_n7_ratio": (">=", 10.0),
+    "run_over_bare": ("<=", 3.0),
+    "recording_share": ("<=", 0.10),
+    "sweep_speedup": (">=", 1.7),
+    "peak_rss_mb": ("<=", 400.0),
+}
+
+
+def _meets(value: float, rule: tuple[str, float]) -> bool:
+    op, bound = rule
+    return value >= bound if op == ">=" else value <= bound
+
+
+def run_all(*, quick: bool = False) -> dict[str, Any]:
+    """Every figure of `unimoto bench`, measured side by side in this run."""
+    import platform
+    import tempfile
+    from pathlib import Path
+
+    from harness.bench_loop import bench_memory, bench_run, bench_sweep
+
+    ric = bench_riccati(repeats=60 if quick else 300)
+    figures: dict[str, Any] = {"riccati": ric}
+    uni, moto = ric["unicycle n=3"], ric[next(k for k in ric if k.endswith("n=7"))]
+    figures["riccati_n3_ratio"] = uni["scipy_us"] / uni["fast_us"]
+    figures["riccati_n7_ratio"] = moto["scipy_us"] / moto["fast_us"]
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        figures.update(bench_run(out))
+        figures.update(bench_sweep(out, cells=4 if quick else 8))
+        figures.update(bench_memory(out))
+    figures["machine"] = {
+        "cpu": platform.processor() or platform.machine(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+    }
+    figures["meets"] = {k: _meets(float(figures[k]), rule) for k, rule in TARGETS.items()}
+    return figures
+
+
+def format_all(f: dict[str, Any]) -> str:
+    """The benchmark table: each figure, its target, and whether it meets it."""
+    rows: list[tuple[str, str, str | None]] = [
+        ("Riccati fast vs scipy, n=3", f"{f['riccati_n3_ratio']:.1f}x", "riccati_n3_ratio"),
+        ("Riccati fast vs scipy, n=7", f"{f['riccati_n7_ratio']:.1f}x", "riccati_n7_ratio"),
+        (
+            f"30 s motorcycle run {f['run_fast_s']:.2f} s / bare MuJoCo {f['bare_mujoco_s']:.3f} s",
+            f"{f['run_over_bare']:.1f}x",
+            "run_over_bare",
+        ),
+        (
+            f"  same run, solver scipy {f['run_scipy_s']:.2f} s",
+            f"{f['run_scipy_over_bare']:.1f}x",
+            None,
+        ),
+        (
+            f"recording share of the run ({f['recording_s']:.3f} s)",
+            f"{100 * f['recording_share']:.1f} %",
+            "recording_share",
+        ),
+        (
+            f"sweep, jobs 2 {f['sweep_jobs2_s']:.1f} s vs jobs 1 {f['sweep_jobs1_s']:.1f} s",
+            f"{f['sweep_speedup']:.2f}x",
+            "sweep_speedup",
+        ),
+        ("peak RSS of a 60 s motorcycle run", f"{f['peak_rss_mb']:.0f} MB", "peak_rss_mb"),
+    ]
+    w = max(len(r[0]) for r in rows) + 2
+    lines = [format_riccati(f["riccati"]), "", f"{'figure'.ljust(w)}{'measured':>10}  target"]
+    for label, value, key in rows:
+        if key is None:
+            lines.append(f"{label.ljust(w)}{value:>10}")
+            continue
+        op, bound = TARGETS[key]
+        ok = "meets" if f["meets"][key] else "MISSES"
+        lines.append(f"{label.ljust(w)}{value:>10}  {op} {bound:g}  {ok}")
+    m = f["machine"]
+    lines.append(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}")
+    return "\n".join(lines)
+
+
+def main(*, out: Path | None = None, quick: bool = False) -> int:
+    """`unimoto bench`: print the table; with `out`, also write the figures as JSON."""
+    import json
+
+    figures = run_all(quick=quick)
+    print(format_all(figures))
+    if out is not None:
+        out.write_text(json.dumps(figures, indent=2) + "\n")
+        print(f"figures written: {out}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

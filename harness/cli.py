@@ -13,7 +13,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from models.errors import ScenarioError, UnimotoError
+# The loop works on 3x3 to 14x14 matrices: BLAS threads only add overhead there, and
+# they fight the sweep's worker processes for the cores. Set before numpy loads.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from models.errors import ScenarioError, UnimotoError  # noqa: E402
 
 
 def _fmt(v: Any) -> str:

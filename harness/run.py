@@ -24,6 +24,7 @@ import numpy as np
 
 from harness import metrics as metrics_mod
 from harness.build import Setup, build
+from harness.reference_table import TabulatedReference
 from harness.result import RunArrays, save_arrays
 from harness.scenario import Scenario, to_yaml
 from models.belief import Belief
@@ -90,9 +91,10 @@ def simulate(
     scn: Scenario, setup: Setup, *, stop: StopFlag | None = None, progress: bool = False
 ) -> tuple[RunArrays, str, str, dict[str, Any]]:
     """Run the loop. Returns (arrays, status, message, extra metrics)."""
-    model, plant, ref, ctrl = setup.model, setup.plant, setup.reference, setup.controller
+    model, plant, ctrl = setup.model, setup.plant, setup.controller
     dt = 1.0 / scn.controller.rate_hz
     n_steps = int(round(scn.duration / dt))
+    ref = TabulatedReference(setup.reference, dt=dt, n_steps=n_steps)  # type: ignore[arg-type]
     est = setup.estimator
     n_bodies = len(plant.body_names)
     arrays = RunArrays.allocate(

@@ -231,8 +231,8 @@ def run_suite(
         print(f"baseline written: {baseline} ({len(results)} scenarios)")
         return 0
     findings = compare(results, base)
-    for f in findings:
-        print(f"REGRESSION {f.line()}")
+    for finding in findings:
+        print(f"REGRESSION {finding.line()}")
     print(
         f"{len(results)} scenarios, {len(findings)} regression"
         f"{'' if len(findings) == 1 else 's'} against {baseline}"

@@ -71,7 +71,8 @@ class Reference(Protocol):
     of the path, used by the flatness-based controller (eq. 7.54).
     """
 
-    state_names: tuple[str, ...]
+    @property
+    def state_names(self) -> tuple[str, ...]: ...
 
     def state(self, t: float) -> FloatArray: ...
 

@@ -1,0 +1,163 @@
+"""Benchmarks of the whole loop, measured side by side in one process (or its children).
+
+- loop vs physics: a 30 s motorcycle run (H-infinity control at 100 Hz, H-infinity
+  Kalman filter, 1 kHz physics, recording on) against bare MuJoCo stepping of the
+  same model for the same simulated time; the same run with `controller.solver: scipy`;
+- the recording's share of the run's wall time;
+- a sweep of 8 cells with 2 jobs against 1 job;
+- the peak resident memory of a 60 s motorcycle run (a child process).
+
+Figures are ratios of times taken in the same run of the benchmark, so they mean
+something on a shared, noisy machine; absolute seconds are printed for context.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from harness.scenario import Scenario, validate
+
+MOTO_BENCH: dict[str, Any] = {
+    "name": "bench_motorcycle",
+    "vehicle": "motorcycle",
+    "duration": 30.0,
+    "seed": 0,
+    "plant": {"kind": "mujoco", "timestep": 0.001},
+    "reference": {"path": "lane_change", "speed": 5.0},
+    "controller": {
+        "kind": "hinf",
+        "rate_hz": 100,
+        "r": 1.0,
+        "rho": 10.0,
+        "q": [1, 1, 10, 10, 1, 1, 1],
+    },
+    "estimator": {
+        "kind": "hinf",
+        "measure": ["x", "y", "phi_dot", "delta"],
+        "noise_std": [0.01, 0.01, 0.002, 0.001],
+        "process_var": [0.01, 0.01, 0.001, 1e-5, 10.0, 0.01, 0.001],
+        "initial_std": 0.05,
+    },
+}
+SWEEP_CELL: dict[str, Any] = {
+    "vehicle": "unicycle",
+    "duration": 20.0,
+    "seed": 0,
+    "plant": {"kind": "mujoco", "timestep": 0.001},
+    "reference": {"path": "circle", "speed": 1.0},
+    "initial_error": {"x": 0.1, "y": -0.1, "theta": 0.05},
+    "controller": {"kind": "hinf", "rate_hz": 100, "r": 0.1, "rho": 10.0, "q": [10, 10, 10]},
+}
+
+
+def _scenario(tree: dict[str, Any], **changes: Any) -> Scenario:
+    t = yaml.safe_load(yaml.safe_dump(tree))
+    for dotted, value in changes.items():
+        node = t
+        *parents, leaf = dotted.split("__")
+        for p in parents:
+            node = node[p]
+        node[leaf] = value
+    return validate(t, source="<bench>")
+
+
+def bench_run(out_dir: Path) -> dict[str, float]:
+    """Loop vs bare physics, the scipy solver beside it, and the recording's share."""
+    from harness.build import build_plant
+    from harness.plants_bench import bare_step_seconds
+    from harness.run import run
+
+    fast = _scenario(MOTO_BENCH)
+    scipy_scn = _scenario(MOTO_BENCH, name="bench_motorcycle_scipy", controller__solver="scipy")
+    run(scenario=fast, out_dir=out_dir)  # warm-up: imports, MJCF compile, caches
+    res_fast = run(scenario=fast, out_dir=out_dir).metrics
+    res_scipy = run(scenario=scipy_scn, out_dir=out_dir).metrics
+    plant = build_plant(fast)  # the cached plant of the runs above
+    plant.reset(*_initial(fast))
+    bare = bare_step_seconds(plant.mjmodel, plant.mjdata, fast.duration)  # type: ignore[attr-defined]
+    wall_fast = float(res_fast["wall_time_s"])
+    wall_scipy = float(res_scipy["wall_time_s"])
+    rec = float(res_fast["timing"]["recording_s"])
+    return {
+        "status_fast": res_fast["status"] == "ok",
+        "bare_mujoco_s": bare,
+        "run_fast_s": wall_fast,
+        "run_scipy_s": wall_scipy,
+        "run_over_bare": wall_fast / bare,
+        "run_scipy_over_bare": wall_scipy / bare,
+        "recording_s": rec,
+        "recording_share": rec / wall_fast,
+    }
+
+
+def _initial(scn: Scenario) -> tuple[Any, Any]:
+    from harness.build import build
+
+    setup = build(scn)
+    return setup.reference.state(0.0), setup.reference.input(0.0)
+
+
+def bench_sweep(out_dir: Path, *, cells: int = 8) -> dict[str, float]:
+    """The same 8-cell sweep with 1 job and with 2 jobs (process pool)."""
+    from harness.sweep import sweep
+
+    with tempfile.TemporaryDirectory() as tmp:
+        scn_path = Path(tmp) / "bench_sweep.yaml"
+        scn_path.write_text(yaml.safe_dump(SWEEP_CELL))
+        grid = "controller.rho=" + ",".join(str(10.0 + k) for k in range(cells))
+        times = {}
+        rows = {}
+        for jobs in (1, 2):
+            t0 = time.perf_counter()
+            rows[jobs], _, _ = sweep(
+                scenario=scn_path,
+                grids=[grid],
+                overrides=[],
+                seeds=1,
+                jobs=jobs,
+                backend="local",
+                address=None,
+                out_dir=out_dir / f"sweep_j{jobs}",
+            )
+            times[jobs] = time.perf_counter() - t0
+    return {
+        "sweep_jobs1_s": times[1],
+        "sweep_jobs2_s": times[2],
+        "sweep_speedup": times[1] / times[2],
+        "sweep_same_table": rows[1] == rows[2],
+    }
+
+
+def bench_memory(out_dir: Path) -> dict[str, float]:
+    """Peak resident memory [MB] of a 60 s motorcycle run in a fresh child process."""
+    tree = yaml.safe_load(yaml.safe_dump(MOTO_BENCH))
+    tree["duration"] = 60.0
+    tree["name"] = "bench_motorcycle_60s"
+    scn_path = out_dir / "bench_motorcycle_60s.yaml"
+    scn_path.write_text(yaml.safe_dump(tree))
+    code = (
+        "import resource, sys; from harness.cli import main; rc = main(sys.argv[1:]); "
+        "print('MAXRSS_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(rc)"
+    )
+    env = {**os.environ, "CI": "true"}
+    root = str(Path(__file__).resolve().parents[1])
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    proc = subprocess.run(
+        [sys.executable, "-c", code, "run", str(scn_path), "--out", str(out_dir)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
+    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("MAXRSS_KB")]
+    if not line:
+        raise RuntimeError(f"memory run failed: {proc.stderr.strip()[-300:]}")
+    return {"peak_rss_mb": int(line[0].split()[1]) / 1024.0, "memory_run_exit": proc.returncode}
