@@ -191,6 +191,10 @@ def simulate(
                 extra["failed_at_s"] = t
                 break
             arrays.u[k] = u
+            if est is not None and belief.velocity is None:
+                # Filters on the paper's state carry no velocity: the one the estimate and
+                # the applied input imply (Figs. 7.9 / 7.20 compare it with the truth).
+                arrays.vel_hat[k] = model.f(belief.x, u)[:2]  # type: ignore[index]
             u_applied = u
             if input_noise is not None:
                 u_applied = u + rng_disturbance.standard_normal(model.m) * np.asarray(input_noise)
