@@ -48,7 +48,8 @@ def tracking_metrics(model: Model, arrays: RunArrays, *, duration: float) -> dic
         eh = model.error(arrays.x_hat[ok_hat], arrays.x[ok_hat])
         out["estimation_rmse"] = _by_name(model.state_names, _rms(eh))
         if arrays.vel_hat is not None:
-            ev = arrays.vel_hat[ok_hat] - arrays.vel[ok_hat]
+            ok_v = ok_hat & np.all(np.isfinite(arrays.vel_hat), axis=1)
+            ev = arrays.vel_hat[ok_v] - arrays.vel[ok_v]
             out["velocity_estimation_rmse"] = _by_name(("x_dot", "y_dot"), _rms(ev))
     return out
 

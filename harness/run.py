@@ -222,6 +222,8 @@ def simulate(
             arrays.x_hat[count - 1] = b.x  # type: ignore[index]
             if b.velocity is not None:
                 arrays.vel_hat[count - 1] = b.velocity  # type: ignore[index]
+            elif count > 1:
+                arrays.vel_hat[count - 1] = model.f(b.x, arrays.u[count - 1])[:2]  # type: ignore[index]
     if est is not None:
         extra["observability"] = {
             "rank_min": int(obs_rank_min),

@@ -15,6 +15,7 @@ optional extra `pip install 'unimoto[ray]'`).
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import itertools
 import json
@@ -53,7 +54,27 @@ class Job:
 
 
 def _short(v: Any) -> str:
+    """A value as shown in labels and tables (not for parsing back)."""
     return json.dumps(v, separators=(",", ":")) if isinstance(v, list | dict) else str(v)
+
+
+def _yaml_text(v: Any) -> str:
+    """A value as YAML text that reads back as the same value (an override's right side).
+
+    str() would not round-trip: the string 'on' would come back as a boolean and the
+    float 1e-05 as a string (PyYAML reads YAML 1.1, whose floats need a dot).
+    """
+    text = yaml.safe_dump(v, default_flow_style=True, width=10**9).strip()
+    return text.removesuffix("...").strip()
+
+
+# YAML 1.2 / JSON floats that PyYAML (YAML 1.1) reads as strings: 1e-5, 2E3.
+_FLOAT_12 = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)[eE][-+]?[0-9]+")
+# Keys the sweep sets per run itself: a grid over them would be overwritten.
+_RESERVED = {
+    "seed": "use --seeds N (and --set seed=S for the first seed)",
+    "name": "runs are named by the sweep",
+}
 
 
 def split_values(text: str) -> list[str]:
@@ -78,22 +99,31 @@ def parse_grid(text: str) -> tuple[str, list[Any]]:
     if "=" not in text:
         raise ScenarioError(f"--grid {text!r}: expected KEY=V1,V2,...")
     key, raw = text.split("=", 1)
+    key = key.strip()
     values = []
     for v in split_values(raw):
         try:
-            values.append(yaml.safe_load(v))
+            value = yaml.safe_load(v)
         except yaml.YAMLError:
             raise ScenarioError(f"--grid {key}: value {v!r} is not valid YAML") from None
-    if not key.strip() or not values:
+        if isinstance(value, str) and _FLOAT_12.fullmatch(v):
+            value = float(v)
+        values.append(value)
+    if not key or not values:
         raise ScenarioError(f"--grid {text!r}: needs a key and at least one value")
-    return key.strip(), values
+    if key in _RESERVED:
+        raise ScenarioError(f"--grid {key}: not a grid key ({_RESERVED[key]})")
+    return key, values
 
 
 def make_cells(grids: list[str]) -> list[Cell]:
     parsed = [parse_grid(g) for g in grids]
     keys = [k for k, _ in parsed]
-    if len(set(keys)) != len(keys):
-        raise ScenarioError("--grid: a key is given twice")
+    twice = sorted({k for k in keys if keys.count(k) > 1})
+    if twice:
+        raise ScenarioError(
+            f"--grid {twice[0]}: the key is given twice (give all values in one --grid)"
+        )
     return [
         Cell(tuple(zip(keys, combo, strict=True)))
         for combo in itertools.product(*(vals for _, vals in parsed))
@@ -104,14 +134,36 @@ def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.=-]+", "_", text).strip("_")[:120]
 
 
+def _cell_slug(label: str) -> str:
+    """The label as a file-name part; a label that had to be altered or cut gets a hash,
+    so that two cells never share a run name (and a file)."""
+    slug = _slug(label)
+    if slug == label and len(slug) <= 80:
+        return slug
+    return f"{slug[:70]}-{hashlib.sha1(label.encode()).hexdigest()[:8]}"
+
+
+def cell_overrides(cell: Cell) -> tuple[str, ...]:
+    """The cell as --set overrides."""
+    return tuple(f"{k}={_yaml_text(v)}" for k, v in cell.overrides)
+
+
 def make_jobs(base_name: str, base_seed: int, cells: list[Cell], seeds: int) -> list[Job]:
     jobs = []
+    base = _slug(base_name)[:60] or "run"
     for ci, cell in enumerate(cells):
         for s in range(seeds):
             seed = base_seed + s
-            name = _slug(f"{base_name}__{cell.label}__seed={seed}")
-            ov = tuple(f"{k}={_short(v)}" for k, v in cell.overrides)
-            jobs.append(Job(ci, seed, name, (*ov, f"seed={seed}", f"name={name}")))
+            # The seed suffix is never cut: each run has its own files.
+            name = f"{base}__{_cell_slug(cell.label)}__seed={seed}"
+            jobs.append(
+                Job(
+                    ci,
+                    seed,
+                    name,
+                    (*cell_overrides(cell), f"seed={seed}", f"name={_yaml_text(name)}"),
+                )
+            )
     return jobs
 
 
@@ -130,28 +182,37 @@ def run_job(scenario: str, overrides: tuple[str, ...], out_dir: str) -> dict[str
 def aggregate(
     cells: list[Cell], jobs: list[Job], results: list[dict[str, Any]]
 ) -> list[dict[str, Any]]:
-    """Rows of the table: per cell, mean/std of each RMSE over its seeds and the failure rate."""
+    """Rows of the table: per cell, mean/std of each RMSE over its seeds and the failure rate.
+
+    The RMSE statistics are over the runs whose status is ok. A failed run's RMSE covers
+    only the time before it stopped (an infeasible run at t = 0 has RMSE 0), so it is
+    left out and counted in failure_rate; a cell without an ok run shows None ('-').
+    The std is the population std (ddof = 0) over the seeds.
+    """
     rows = []
+    names: list[str] = []  # the RMSE columns, the same for every row
+    for m in results:
+        for n in m.get("rmse") or {}:
+            if n not in names:
+                names.append(n)
     for ci, cell in enumerate(cells):
         mine = [m for j, m in zip(jobs, results, strict=True) if j.cell == ci]
         row: dict[str, Any] = {k: v for k, v in cell.overrides}
         row["runs"] = len(mine)
+        ok = [m for m in mine if m.get("status") == "ok"]
         failed = [m for m in mine if m.get("status") != "ok"]
         row["failure_rate"] = len(failed) / len(mine) if mine else math.nan
         row["statuses"] = ",".join(sorted({str(m.get("status")) for m in mine}))
-        names: list[str] = []
-        for m in mine:
-            for n in m.get("rmse") or {}:
-                if n not in names:
-                    names.append(n)
         for n in names:
             vals = np.array(
-                [m["rmse"][n] for m in mine if m.get("rmse") and m["rmse"].get(n) is not None]
+                [m["rmse"][n] for m in ok if m.get("rmse") and m["rmse"].get(n) is not None],
+                dtype=np.float64,
             )
             row[f"rmse_{n}_mean"] = float(np.mean(vals)) if len(vals) else None
             row[f"rmse_{n}_std"] = float(np.std(vals)) if len(vals) else None
         if failed:
-            row["failures"] = "; ".join(str(m.get("message", "")) for m in failed)[:300]
+            msgs = list(dict.fromkeys(str(m.get("message", "")) for m in failed))
+            row["failures"] = "; ".join(msgs)[:300]
         rows.append(row)
     return rows
 
@@ -184,17 +245,25 @@ def _run_local(scenario: str, jobs: list[Job], out_dir: str, n: int, bar: Any) -
             if bar is not None:
                 bar.update(1)
     else:
-        with ProcessPoolExecutor(max_workers=n, mp_context=get_context("spawn")) as pool:
+        workers = min(n, len(jobs))
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
             futs = {
                 pool.submit(run_job, scenario, j.overrides, out_dir): i for i, j in enumerate(jobs)
             }
             from concurrent.futures import as_completed
 
             for fut in as_completed(futs):
-                results[futs[fut]] = fut.result()
+                try:
+                    results[futs[fut]] = fut.result()
+                except Exception as exc:  # a worker that died (e.g. a crash in native code)
+                    results[futs[fut]] = {"status": "error", "message": _died(exc)}
                 if bar is not None:
                     bar.update(1)
     return [r if r is not None else {"status": "error"} for r in results]
+
+
+def _died(exc: BaseException) -> str:
+    return f"worker failed: {type(exc).__name__}: {exc}".splitlines()[0][:200]
 
 
 def _run_ray(
@@ -208,10 +277,17 @@ def _run_ray(
         ) from None
     started = False
     if not ray.is_initialized():
+        import logging
+
         if address:
-            ray.init(address=address, log_to_driver=False)
+            ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
         else:
-            ray.init(num_cpus=max(1, n), include_dashboard=False, log_to_driver=False)
+            ray.init(
+                num_cpus=max(1, n),
+                include_dashboard=False,
+                log_to_driver=False,
+                logging_level=logging.WARNING,
+            )
         started = True
     try:
         task = ray.remote(num_cpus=1)(run_job)
@@ -222,7 +298,10 @@ def _run_ray(
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for r in done:
-                results[index[r]] = ray.get(r)
+                try:
+                    results[index[r]] = ray.get(r)
+                except Exception as exc:  # the task's worker died
+                    results[index[r]] = {"status": "error", "message": _died(exc)}
                 if bar is not None:
                     bar.update(1)
         return [r if r is not None else {"status": "error"} for r in results]
@@ -251,7 +330,9 @@ def sweep(
     base = load(scenario, overrides)  # validates the file and the --set overrides up front
     cells = make_cells(grids)
     for c in cells:  # validate every cell before running any
-        load(scenario, [*overrides, *(f"{k}={_short(v)}" for k, v in c.overrides)])
+        load(scenario, [*overrides, *cell_overrides(c)])
+    # Workers (a process pool, Ray workers) may not share this process's working directory.
+    scenario, out_dir = scenario.resolve(), out_dir.resolve()
     job_list = make_jobs(base.name or scenario.stem, base.seed, cells, seeds)
     job_list = [Job(j.cell, j.seed, j.name, (*overrides, *j.overrides)) for j in job_list]
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -316,8 +397,8 @@ def run_sweep(
     print(format_table(rows))
     for r in rows:
         if r.get("failures"):
-            label = ", ".join(f"{k}={r[k]}" for k in r if "." in k or k == "seed")
-            print(f"failed in [{label}]: {r['failures']}"[:400])
+            label = ", ".join(f"{k}={_short(r[k])}" for k in list(r)[: list(r).index("runs")])
+            print(f"failed in [{label or 'base'}]: {r['failures']}"[:400])
     csv_path, json_path = write_table(rows, out_dir, f"sweep_{scenario.stem}")
     print(f"table: {csv_path} and {json_path}")
     return 0

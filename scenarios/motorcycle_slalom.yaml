@@ -8,6 +8,7 @@ reference: {path: slalom, speed: 5.0}
 controller: {kind: hinf, rate_hz: 100, r: 1.0, rho: 10.0, q: [1, 1, 10, 10, 1, 1, 1]}
 estimator:
   kind: hinf
-  measure: [x, y, phi_dot, delta]
-  noise_std: [0.01, 0.01, 0.002, 0.001]
-  process_var: [0.01, 0.01, 0.001, 1.0e-5, 10, 0.01, 0.001]
+  measure: [x, y, phi_dot, v, delta]
+  noise_std: [0.01, 0.01, 0.002, 0.01, 0.001]
+  process_var: [0.01, 0.01, 0.001, 1.0e-5, 0.1, 0.01, 0.001]
+  initial_std: 0.01

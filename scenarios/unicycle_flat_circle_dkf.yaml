@@ -12,3 +12,4 @@ estimator:
   kind: dkf
   measure: [x, y]
   noise_std: [0.05, 0.05]
+  process_var: 0.001   # white-acceleration intensity [m^2/s^3] (tuned on the eight: best of 1e-3..5e-1)

@@ -12,3 +12,4 @@ estimator:
   kind: ekf
   measure: [x, y]
   noise_std: [0.05, 0.05]
+  process_var: 0.001   # per second, per state (tuned on the eight: best of 1e-4..1e-1)
