@@ -2,7 +2,8 @@
 
 Each run is a normal run (its own .json, .npz and .rrd under the sweep's folder).
 The result is a table, one row per grid cell: mean and standard deviation of
-each RMSE over the seeds, and the failure rate (runs whose status is not ok).
+each RMSE over the seeds whose run is ok, and the failure rate (runs whose status
+is not ok; a failed run's RMSE covers only the time before it stopped).
 It is printed, and written as CSV and JSON. A failing run is recorded and the
 sweep goes on. Results are sorted by cell and seed before aggregation, so the
 table does not depend on the backend or on the number of jobs.

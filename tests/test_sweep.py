@@ -105,7 +105,10 @@ def test_parse_grid_brackets_and_yaml_types() -> None:
         (["controller.rho="], "needs a key and at least one value"),
         (["=1,2"], "needs a key and at least one value"),
         (["controller.rho=[1,2"], "is not valid YAML"),
-        (["controller.rho=1,2", "controller.rho=3"], "--grid controller.rho: the key is given twice"),
+        (
+            ["controller.rho=1,2", "controller.rho=3"],
+            "--grid controller.rho: the key is given twice",
+        ),
         (["seed=0,1"], "--grid seed: not a grid key (use --seeds N"),
     ],
 )
