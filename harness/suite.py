@@ -25,12 +25,12 @@ import json
 import math
 import os
 from collections.abc import Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from harness.workers import process_pool
 from models.errors import ScenarioError
 
 DEFAULT_RTOL = 0.10
@@ -212,8 +212,7 @@ def run_suite(
             if bar is not None:
                 bar.update(1)
     else:
-        ctx = get_context("spawn")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        with process_pool(jobs) as pool:
             futures = [pool.submit(run_one, str(f), str(out_dir)) for f in files]
             for fut in as_completed(futures):
                 m = fut.result()

@@ -23,15 +23,14 @@ import json
 import math
 import os
 import re
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 
+from harness.workers import process_pool
 from models.errors import ScenarioError
 
 
@@ -247,7 +246,7 @@ def _run_local(scenario: str, jobs: list[Job], out_dir: str, n: int, bar: Any) -
                 bar.update(1)
     else:
         workers = min(n, len(jobs))
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        with process_pool(workers) as pool:
             futs = {
                 pool.submit(run_job, scenario, j.overrides, out_dir): i for i, j in enumerate(jobs)
             }
