@@ -270,12 +270,16 @@ def format_all(f: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def main(*, out: Path | None = None, quick: bool = False) -> int:
+def main(*, out: Path | None = None, quick: bool = False, riccati_only: bool = False) -> int:
     """`unimoto bench`: print the table; with `out`, also write the figures as JSON."""
     import json
 
-    figures = run_all(quick=quick)
-    print(format_all(figures))
+    if riccati_only:
+        figures: dict[str, Any] = {"riccati": bench_riccati(repeats=60 if quick else 300)}
+        print(format_riccati(figures["riccati"]))
+    else:
+        figures = run_all(quick=quick)
+        print(format_all(figures))
     if out is not None:
         out.write_text(json.dumps(figures, indent=2) + "\n")
         print(f"figures written: {out}")

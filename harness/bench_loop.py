@@ -16,7 +16,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -46,15 +45,6 @@ MOTO_BENCH: dict[str, Any] = {
         "process_var": [0.01, 0.01, 0.001, 1e-5, 10.0, 0.01, 0.001],
         "initial_std": 0.05,
     },
-}
-SWEEP_CELL: dict[str, Any] = {
-    "vehicle": "unicycle",
-    "duration": 20.0,
-    "seed": 0,
-    "plant": {"kind": "mujoco", "timestep": 0.001},
-    "reference": {"path": "circle", "speed": 1.0},
-    "initial_error": {"x": 0.1, "y": -0.1, "theta": 0.05},
-    "controller": {"kind": "hinf", "rate_hz": 100, "r": 0.1, "rho": 10.0, "q": [10, 10, 10]},
 }
 
 
@@ -105,35 +95,49 @@ def _initial(scn: Scenario) -> tuple[Any, Any]:
     return setup.reference.state(0.0), setup.reference.input(0.0)
 
 
-def bench_sweep(out_dir: Path, *, cells: int = 8) -> dict[str, float]:
-    """The same 8-cell sweep with 1 job and with 2 jobs (process pool)."""
-    from harness.sweep import sweep
+def bench_sweep(out_dir: Path, *, cells: int = 8) -> dict[str, Any]:
+    """The same sweep of `cells` motorcycle runs with --jobs 1 and --jobs 2.
 
-    with tempfile.TemporaryDirectory() as tmp:
-        scn_path = Path(tmp) / "bench_sweep.yaml"
-        scn_path.write_text(yaml.safe_dump(SWEEP_CELL))
-        grid = "controller.rho=" + ",".join(str(10.0 + k) for k in range(cells))
-        times = {}
-        rows = {}
-        for jobs in (1, 2):
-            t0 = time.perf_counter()
-            rows[jobs], _, _ = sweep(
-                scenario=scn_path,
-                grids=[grid],
-                overrides=[],
-                seeds=1,
-                jobs=jobs,
-                backend="local",
-                address=None,
-                out_dir=out_dir / f"sweep_j{jobs}",
-            )
-            times[jobs] = time.perf_counter() - t0
+    Each is a fresh `unimoto sweep` process, as a user runs it: imports, the
+    workers' start and the MJCF compile are part of what is timed.
+    """
+    tree = yaml.safe_load(yaml.safe_dump(MOTO_BENCH))
+    tree["name"] = "bench_sweep"
+    scn_path = out_dir / "bench_sweep.yaml"
+    scn_path.write_text(yaml.safe_dump(tree))
+    grid = "plant.mass_scale=" + ",".join(f"{1.0 + 0.1 * k:.1f}" for k in range(cells))
+    times: dict[int, float] = {}
+    tables: dict[int, str] = {}
+    for jobs in (1, 2):
+        sweep_out = out_dir / f"sweep_j{jobs}"
+        t0 = time.perf_counter()
+        proc = _cli(
+            ["sweep", str(scn_path), "--grid", grid, "--jobs", str(jobs), "--out", str(sweep_out)]
+        )
+        times[jobs] = time.perf_counter() - t0
+        if proc.returncode != 0:
+            raise RuntimeError(f"sweep --jobs {jobs} failed: {proc.stderr.strip()[-300:]}")
+        tables[jobs] = (sweep_out / "sweep_bench_sweep.csv").read_text()
     return {
+        "sweep_cells": cells,
         "sweep_jobs1_s": times[1],
         "sweep_jobs2_s": times[2],
         "sweep_speedup": times[1] / times[2],
-        "sweep_same_table": rows[1] == rows[2],
+        "sweep_same_table": tables[1] == tables[2],
     }
+
+
+def _cli(args: list[str]) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "CI": "true"}
+    root = str(Path(__file__).resolve().parents[1])
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    return subprocess.run(
+        [sys.executable, "-m", "harness", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=1800,
+    )
 
 
 def bench_memory(out_dir: Path) -> dict[str, float]:

@@ -137,7 +137,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from harness.bench import main as bench_main
 
-    return bench_main(out=Path(args.out) if args.out else None, quick=args.quick)
+    return bench_main(
+        out=Path(args.out) if args.out else None, quick=args.quick, riccati_only=args.riccati
+    )
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -181,6 +183,7 @@ def make_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="benchmark ratios measured side by side")
     b.add_argument("--out", default=None, help="write the figures to this JSON file")
     b.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
+    b.add_argument("--riccati", action="store_true", help="only the Riccati solver table")
     b.set_defaults(func=cmd_bench)
     return p
 
