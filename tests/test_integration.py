@@ -185,3 +185,31 @@ def test_other_unicycle_paths_track_on_the_model_plant(tmp_path: Path, path: str
     m = run(scenario=load(scenario_file(tmp_path, path, text)), out_dir=tmp_path).metrics
     assert m["status"] == "ok"
     assert m["late_rmse"]["x"] < 1e-2 and m["late_rmse"]["y"] < 1e-2
+
+
+MOTO_NO_CONTROL = """\
+vehicle: motorcycle
+duration: 5.0
+seed: 0
+plant: {kind: mujoco, timestep: 0.001}
+reference: {path: lane_change, speed: 5.0}
+initial_error: {phi_dot: 0.05}
+controller: {kind: none}
+"""
+
+
+def test_a_motorcycle_without_control_falls_and_still_records(tmp_path: Path) -> None:
+    path = tmp_path / "nofb.yaml"
+    path.write_text(MOTO_NO_CONTROL)
+    res = cli("run", str(path), "--out", str(tmp_path / "o"), cwd=tmp_path)
+    assert res.returncode == 1, res.stderr
+    m = json.loads((tmp_path / "o" / "nofb.json").read_text())
+    assert m["status"] == "fell"
+    assert "exceeds 1 rad" in m["message"]
+    assert 0.5 < m["failed_at_s"] < 3.0
+    assert m["sim_time_s"] == pytest.approx(m["failed_at_s"])
+    from tests.test_cli import rrd_verify
+
+    assert rrd_verify(tmp_path / "o" / "nofb.rrd").returncode == 0
+    s = summarize(tmp_path / "o" / "nofb.rrd")
+    assert s.time_range is not None and s.time_range[1] == pytest.approx(m["failed_at_s"])
