@@ -30,36 +30,21 @@ def observability_matrix(A: FloatArray, C: FloatArray) -> FloatArray:
     return np.vstack(blocks)
 
 
-def _orth(M: FloatArray, tol: float) -> FloatArray:
-    """Orthonormal basis (n x r) of the columns of M, dropping singular values <= tol."""
-    if M.shape[1] == 0:
-        return M
-    U, s, _ = np.linalg.svd(M, full_matrices=False)
-    return U[:, s > tol]
-
-
 def observable_basis(A: FloatArray, C: FloatArray, *, tol: float = 1e-9) -> FloatArray:
-    """Orthonormal basis (n x r) of the row space of O, built one power of A at a time.
+    """Orthonormal basis (n x r) of the row space of O; r is the rank of O.
 
-    span{C', A'C', ..., A'^(n-1) C'} is grown by orthonormal blocks, each new direction
-    kept only when its norm exceeds tol * max(1, |A|) after projecting out the basis so
-    far; this avoids the badly scaled powers A^k of the plain O. r is the rank of O.
+    O is built from A / max(1, |A|) (the same row space, without the badly scaled
+    powers A^k), and its right singular vectors with singular values above
+    tol * max(1, s_max) span the row space. One SVD of an (n k x n) matrix: this
+    runs at every control step.
     """
     A = np.asarray(A, dtype=np.float64)
     C = np.atleast_2d(np.asarray(C, dtype=np.float64))
-    n = A.shape[0]
-    scale = max(1.0, float(np.linalg.norm(A, 2)))
-    basis = _orth(C.T / max(float(np.linalg.norm(C, 2)), 1e-300), tol)
-    block = basis
-    for _ in range(n - 1):
-        if block.shape[1] == 0 or basis.shape[1] == n:
-            break
-        W = A.T @ block / scale
-        W = W - basis @ (basis.T @ W)
-        W = W - basis @ (basis.T @ W)  # second pass: re-orthogonalize
-        block = _orth(W, tol)
-        basis = np.hstack([basis, block])
-    return basis
+    scale = max(1.0, float(np.abs(A).sum(axis=1).max()))  # the infinity norm of A
+    O = observability_matrix(A / scale, C / max(float(np.abs(C).max()), 1e-300))
+    _, sv, Vt = np.linalg.svd(O, full_matrices=False)
+    keep = sv > tol * max(1.0, float(sv[0]) if len(sv) else 1.0)
+    return np.asarray(Vt[keep].T)
 
 
 def unobservable_states(

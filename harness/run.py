@@ -134,7 +134,10 @@ def simulate(
 
         bar = tqdm(total=n_steps, unit="step", desc=scn.name or "run", leave=False)
     count = 0
-    wall0 = time.perf_counter()
+    # Wall time per stage of the loop (the benchmark's profile).
+    spent = dict.fromkeys(("plant_s", "estimator_s", "observability_s", "controller_s"), 0.0)
+    clock = time.perf_counter
+    wall0 = clock()
     try:
         for k in range(n_steps + 1):
             t = k * dt
@@ -168,16 +171,22 @@ def simulate(
             if est is not None:
                 assert setup.sensors is not None
                 z, idx = setup.sensors.measure(x, k, rng_sensors)
+                c0 = clock()
                 belief = est.update(z, idx)
+                spent["estimator_s"] += clock() - c0
                 arrays.x_hat[k] = belief.x  # type: ignore[index]
                 if belief.velocity is not None:
                     arrays.vel_hat[k] = belief.velocity  # type: ignore[index]
+                c0 = clock()
                 rank, missing = _observability_warning(setup, belief.x, u_prev)
+                spent["observability_s"] += clock() - c0
                 obs_rank_min = min(obs_rank_min, rank)
                 unobservable.update(missing)
             else:
                 belief = Belief.exact(x, velocity=arrays.vel[k])
+            c0 = clock()
             u = np.asarray(ctrl(t, belief, ref), dtype=np.float64)
+            spent["controller_s"] += clock() - c0
             info = ctrl.info
             arrays.rho_used[k] = info.rho_used
             arrays.solve_us[k] = info.solve_us
@@ -198,9 +207,13 @@ def simulate(
             u_applied = u
             if input_noise is not None:
                 u_applied = u + rng_disturbance.standard_normal(model.m) * np.asarray(input_noise)
+            c0 = clock()
             plant.advance(u_applied, dt)
+            spent["plant_s"] += clock() - c0
             if est is not None:
+                c0 = clock()
                 est.predict(u, dt)
+                spent["estimator_s"] += clock() - c0
             u_prev = u
             if bar is not None:
                 bar.update(1)
@@ -213,6 +226,7 @@ def simulate(
         if bar is not None:
             bar.close()
     extra["loop_wall_s"] = time.perf_counter() - wall0
+    extra["stage_s"] = spent
     # The last sample carries the state only; its input is held from the step before.
     if count and not np.all(np.isfinite(arrays.u[count - 1])):
         arrays.u[count - 1] = arrays.u[count - 2] if count > 1 else arrays.u_ref[count - 1]
@@ -289,7 +303,7 @@ def run(
         "wall_time_s": None,
         **m,
         "riccati": metrics_mod.riccati_metrics(arrays),
-        **{k: v for k, v in extra.items() if k != "loop_wall_s"},
+        **{k: v for k, v in extra.items() if k not in ("loop_wall_s", "stage_s")},
         "warnings": warnings,
         "recording": str(rrd_path),
         "arrays": str(npz_path),
@@ -300,7 +314,7 @@ def run(
     )
     _write_npz_atomic(npz_path, arrays)
     metrics["wall_time_s"] = time.perf_counter() - wall0
-    metrics["timing"] = {"loop_s": loop_wall, "recording_s": rec_s}
+    metrics["timing"] = {"loop_s": loop_wall, **extra["stage_s"], "recording_s": rec_s}
     metrics = metrics_mod.clean(metrics)
     _write_text_atomic(json_path, json.dumps(metrics, indent=2) + "\n")
     return Outcome(metrics, json_path, rrd_path, npz_path, arrays)
