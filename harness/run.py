@@ -126,7 +126,8 @@ def simulate(
     status, message = "ok", ""
     extra: dict[str, Any] = {}
     obs_rank_min = model.n
-    unobservable: set[str] = set()
+    unobservable_steps = dict.fromkeys(model.state_names, 0)
+    checks = 0
     u_prev = u0
     bar = None
     if progress:
@@ -177,11 +178,18 @@ def simulate(
                 arrays.x_hat[k] = belief.x  # type: ignore[index]
                 if belief.velocity is not None:
                     arrays.vel_hat[k] = belief.velocity  # type: ignore[index]
+                if not np.all(np.isfinite(belief.x)):
+                    status = "diverged"
+                    message = f"the {scn.estimator.kind} estimate is not finite at t = {t:.3f} s"
+                    extra["failed_at_s"] = t
+                    break
                 c0 = clock()
                 rank, missing = _observability_warning(setup, belief.x, u_prev)
                 spent["observability_s"] += clock() - c0
                 obs_rank_min = min(obs_rank_min, rank)
-                unobservable.update(missing)
+                checks += 1
+                for name in missing:
+                    unobservable_steps[name] += 1
             else:
                 belief = Belief.exact(x, velocity=arrays.vel[k])
             c0 = clock()
@@ -241,7 +249,12 @@ def simulate(
     if est is not None:
         extra["observability"] = {
             "rank_min": int(obs_rank_min),
-            "unobservable": sorted(unobservable, key=model.state_names.index),
+            # States unobservable at most of the checked steps (a configuration that cannot
+            # see them), and the fraction of steps each state was unobservable.
+            "unobservable": [n for n, c in unobservable_steps.items() if checks and c > checks / 2],
+            "unobservable_fraction": {
+                n: c / checks for n, c in unobservable_steps.items() if checks and c
+            },
         }
     singular = getattr(ctrl, "singular_events", None)
     if callable(singular):

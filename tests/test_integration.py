@@ -87,7 +87,9 @@ def test_same_scenario_same_numbers_on_a_reused_mujoco_plant(tmp_path: Path) -> 
 def test_heading_only_is_flagged_unobservable(tmp_path: Path) -> None:
     text = BASE + "estimator: {kind: ekf, measure: [theta], noise_std: [0.01]}\n"
     m = run(scenario=load(scenario_file(tmp_path, "hdg", text)), out_dir=tmp_path).metrics
-    assert m["observability"] == {"rank_min": 1, "unobservable": ["x", "y"]}
+    assert m["observability"]["rank_min"] == 1
+    assert m["observability"]["unobservable"] == ["x", "y"]
+    assert m["observability"]["unobservable_fraction"] == {"x": 1.0, "y": 1.0}
     assert any("x, y" in w and "[theta]" in w for w in m["warnings"])
     m = run(
         scenario=load(scenario_file(tmp_path, "gps", BASE + "estimator: {kind: ekf}\n")),
