@@ -228,6 +228,9 @@ def simulate(
     except RiccatiInfeasible as exc:
         status, message = "infeasible", f"{exc} at t = {count and arrays.t[count - 1]:.3f} s"
         extra["failed_at_s"] = float(arrays.t[count - 1]) if count else 0.0
+    except EstimatorError as exc:  # e.g. an H-infinity theta that stops being admissible
+        status, message = "diverged", f"estimator: {exc}"
+        extra["failed_at_s"] = float(arrays.t[count - 1]) if count else 0.0
     except (FloatingPointError, np.linalg.LinAlgError) as exc:
         status, message = "diverged", f"{type(exc).__name__}: {exc}"
     finally:
