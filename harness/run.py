@@ -133,6 +133,8 @@ def simulate(
     if progress:
         from tqdm import tqdm
 
+        tqdm.monitor_interval = 0  # no monitor thread: worker processes are forked
+
         bar = tqdm(total=n_steps, unit="step", desc=scn.name or "run", leave=False)
     count = 0
     # Wall time per stage of the loop (the benchmark's profile).

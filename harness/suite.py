@@ -204,6 +204,8 @@ def run_suite(
     if progress:
         from tqdm import tqdm
 
+        tqdm.monitor_interval = 0  # no monitor thread: worker processes are forked
+
         bar = tqdm(total=len(files), unit="scenario", leave=False)
     if jobs <= 1:
         for f in files:

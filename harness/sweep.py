@@ -340,6 +340,8 @@ def sweep(
     if progress:
         from tqdm import tqdm
 
+        tqdm.monitor_interval = 0  # no monitor thread: worker processes are forked
+
         bar = tqdm(total=len(job_list), unit="run", leave=False)
     try:
         if backend == "ray":
