@@ -23,7 +23,8 @@ def process_pool(workers: int) -> ProcessPoolExecutor:
     for name in PRELOAD:
         importlib.import_module(name)
     if threading.active_count() == 1:
-        return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork"))
+        fork = multiprocessing.get_context("fork")
+        return ProcessPoolExecutor(max_workers=workers, mp_context=fork)
     server = multiprocessing.get_context("forkserver")
     server.set_forkserver_preload(list(PRELOAD))
     return ProcessPoolExecutor(max_workers=workers, mp_context=server)
