@@ -24,27 +24,12 @@ import yaml
 
 from harness.scenario import Scenario, validate
 
+ROOT = Path(__file__).resolve().parents[1]
+# The benchmark runs the shipped lane-change scenario (H-infinity control on the
+# H-infinity Kalman filter), so its figures describe what users run.
 MOTO_BENCH: dict[str, Any] = {
+    **yaml.safe_load((ROOT / "scenarios" / "motorcycle_lane_change.yaml").read_text()),
     "name": "bench_motorcycle",
-    "vehicle": "motorcycle",
-    "duration": 30.0,
-    "seed": 0,
-    "plant": {"kind": "mujoco", "timestep": 0.001},
-    "reference": {"path": "lane_change", "speed": 5.0},
-    "controller": {
-        "kind": "hinf",
-        "rate_hz": 100,
-        "r": 1.0,
-        "rho": 10.0,
-        "q": [1, 1, 10, 10, 1, 1, 1],
-    },
-    "estimator": {
-        "kind": "hinf",
-        "measure": ["x", "y", "phi_dot", "delta"],
-        "noise_std": [0.01, 0.01, 0.002, 0.001],
-        "process_var": [0.01, 0.01, 0.001, 1e-5, 10.0, 0.01, 0.001],
-        "initial_std": 0.05,
-    },
 }
 
 
