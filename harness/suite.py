@@ -9,7 +9,8 @@ Baseline file (float64 figures, never .rrd):
           "status": "ok",
           "rmse": {"x": ..., "y": ..., "theta": ...},
           "estimation_rmse": {...},                      # when an estimator runs
-          "tolerance": {"rtol": 0.2, "per_state": {"theta": {"atol": 1e-4}}}   # optional
+          "tolerance": {"rtol": 0.2, "per_state": {"theta": {"atol": 1e-4}}},  # optional
+          "compare": "status"       # optional: hold only the status (a run meant to fail)
         }
       }
     }
@@ -109,6 +110,8 @@ def compare(results: dict[str, dict[str, Any]], base: dict[str, Any]) -> list[Fi
             continue
         if m.get("status") != entry.get("status"):
             findings.append(Finding(name, "status", "", m.get("status"), entry.get("status"), None))
+        if entry.get("compare") == "status":
+            continue  # a run meant to fail: only its status is held (its RMSE is chaotic)
         for kind in COMPARED:
             for state, ref in (entry.get(kind) or {}).items():
                 if ref is None:
@@ -134,8 +137,9 @@ def updated_baseline(results: dict[str, dict[str, Any]], base: dict[str, Any]) -
         for kind in COMPARED:
             if kind in m:
                 entry[kind] = m[kind]
-        if "tolerance" in old.get(name, {}):
-            entry["tolerance"] = old[name]["tolerance"]
+        for key in ("tolerance", "compare"):
+            if key in old.get(name, {}):
+                entry[key] = old[name][key]
         out["scenarios"][name] = entry
     out["scenarios"] = dict(sorted(out["scenarios"].items()))
     return out

@@ -48,3 +48,17 @@ def test_update_keeps_tolerances_and_other_entries() -> None:
     assert new["scenarios"]["b"]["tolerance"] == BASE["scenarios"]["b"]["tolerance"]
     assert new["scenarios"]["a"] == BASE["scenarios"]["a"]
     assert compare({"b": run(5e-4)}, new) == []
+
+
+def test_status_only_entries_ignore_figures() -> None:
+    base = {"scenarios": {"f": {"status": "fell", "rmse": {"x": 1e-3}, "compare": "status"}}}
+    assert compare({"f": {"status": "fell", "rmse": {"x": 5.0}}}, base) == []
+    assert [f.kind for f in compare({"f": {"status": "ok", "rmse": {"x": 1e-3}}}, base)] == [
+        "status"
+    ]
+    assert (
+        updated_baseline({"f": {"status": "fell", "rmse": {"x": 2.0}}}, base)["scenarios"]["f"][
+            "compare"
+        ]
+        == "status"
+    )
