@@ -168,7 +168,10 @@ def build_estimator(scn: Scenario, model: Model, sensors: Sensors) -> Estimator 
 
             accel = DEFAULT_ACCEL_INTENSITY if ec.process_var is None else ec.process_var
             return DerivativeFreeKF(
-                model=model, meas_std=meas_std, measure=tuple(ec.measure), process_var=accel
+                model=model,
+                meas_std=meas_std,
+                measure=tuple(ch for ch in ec.measure if ch in model.state_names),
+                process_var=accel,
             )
         case "hinf":
             from estimators.hinf_kf import HInfinityKF

@@ -42,6 +42,11 @@ class Plant(Protocol):
     def planar_velocity(self) -> FloatArray:
         """(x_dot, y_dot) [m/s] of the point whose (x, y) the state reports."""
 
+    def measured_input(self) -> FloatArray:
+        """The input (m,) the vehicle executes now, as its own sensors see it (unicycle:
+        wheel-odometry speed and gyro yaw rate; motorcycle: rear-wheel acceleration and
+        steering rate). The model plant executes exactly what it was told."""
+
     def failure(self) -> str | None:
         """None while the run may go on, else why not (e.g. 'roll 1.04 rad > 1 rad')."""
 
@@ -92,6 +97,9 @@ class ModelPlant:
 
     def planar_velocity(self) -> FloatArray:
         return np.asarray(self.model.f(self._x, self._u)[:2], dtype=np.float64)
+
+    def measured_input(self) -> FloatArray:
+        return self._u.copy()
 
     def failure(self) -> str | None:
         if not np.all(np.isfinite(self._x)):

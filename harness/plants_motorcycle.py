@@ -405,6 +405,13 @@ class MujocoMotorcyclePlant:
         delta = d.qpos[self._qpos_j["steer"]]
         return np.array([contact[0], contact[1], psi, phi, phi_dot, v, delta])
 
+    def measured_input(self) -> FloatArray:
+        """(v_dot [m/s^2], delta_dot [rad/s]): the rear wheel's angular acceleration times
+        its rolling radius, and the steering hinge's rate."""
+        d = self.mjdata
+        v_dot = float(d.qacc[self._dof_j["rear_wheel"]]) * self._r_roll
+        return np.array([v_dot, float(d.qvel[self._dof_j["steer"]])])
+
     def planar_velocity(self) -> FloatArray:
         """(x_dot, y_dot) [m/s] of the rear frame's point at the rear contact."""
         return np.asarray(self._frame_kinematics()[1][:2].copy())

@@ -241,6 +241,17 @@ class MujocoUnicyclePlant:
         j = self._qvel0
         return np.array(self._d.qvel[j : j + 2])
 
+    def measured_input(self) -> FloatArray:
+        """(v [m/s], omega [rad/s]) as the robot's sensors see them: v from the wheel
+        encoders, r (w_left + w_right) / 2, which includes the tyres' creep, and omega
+        from a yaw-rate gyro on the chassis (its angular velocity about the world z)."""
+        d = self._d
+        w_left, w_right = d.qvel[self._wheel_dof]
+        j, i = self._qvel0, self._qpos0
+        w_body = d.qvel[j + 3 : j + 6]  # the free joint's angular velocity, body frame
+        omega = float((quat_to_mat(d.qpos[i + 3 : i + 7]) @ w_body)[2])
+        return np.array([0.5 * self.wheel_radius * (w_left + w_right), omega])
+
     def failure(self) -> str | None:
         if self._failure is not None:
             return self._failure

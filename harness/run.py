@@ -108,9 +108,10 @@ def simulate(
     arrays.geoms = plant.geoms
     arrays.angle_states = model.angle_states
 
-    seeds = np.random.SeedSequence(scn.seed).spawn(2)
+    seeds = np.random.SeedSequence(scn.seed).spawn(3)
     rng_sensors = np.random.default_rng(seeds[0])
     rng_disturbance = np.random.default_rng(seeds[1])
+    rng_odometry = np.random.default_rng(seeds[2])
     input_noise = scn.disturbance.input_noise_std
 
     x_ref0 = np.asarray(ref.state(0.0), dtype=np.float64)
@@ -221,8 +222,12 @@ def simulate(
             plant.advance(u_applied, dt)
             spent["plant_s"] += clock() - c0
             if est is not None:
+                assert setup.sensors is not None
+                u_pred = setup.sensors.input_for_prediction(
+                    u, plant.measured_input(), k, rng_odometry
+                )
                 c0 = clock()
-                est.predict(u, dt)
+                est.predict(u_pred, dt)
                 spent["estimator_s"] += clock() - c0
             u_prev = u
             if bar is not None:

@@ -28,6 +28,7 @@ from models.errors import ScenarioError
 UNICYCLE_PATHS = ("circle", "eight", "curve", "parking", "waypoints")
 MOTORCYCLE_PATHS = ("lane_change", "circle", "slalom", "overtake", "waypoints")
 STATE_NAMES = {"unicycle": unicycle.STATE_NAMES, "motorcycle": motorcycle.STATE_NAMES}
+INPUT_NAMES = {"unicycle": unicycle.INPUT_NAMES, "motorcycle": motorcycle.INPUT_NAMES}
 
 
 def _not_bool(v: Any) -> Any:
@@ -111,7 +112,8 @@ class EstimatorConfig(_Strict):
     kind: Literal["none", "ekf", "dkf", "hinf", "ukf"] = "none"
     """none: the controller sees the true state."""
     measure: list[str] = Field(default_factory=lambda: ["x", "y"])
-    """Measured channels, by the model's state names."""
+    """Measured channels, by the model's state names; on the unicycle also its inputs:
+    v (wheel odometry) and omega (yaw-rate gyro), used in the estimator's prediction."""
     noise_std: list[Num] = Field(default_factory=lambda: [0.02, 0.02])
     """Standard deviation of each measured channel, in the channel's unit."""
     rate_hz: list[Num] | None = None
@@ -183,10 +185,12 @@ class Scenario(_Strict):
         for key in self.initial_error:
             if key not in names:
                 raise ValueError(f"initial_error.{key} is not a {self.vehicle} state ({names})")
+        inputs = INPUT_NAMES[self.vehicle] if self.vehicle == "unicycle" else ()
         for ch in self.estimator.measure:
-            if ch not in names:
+            if ch not in names and ch not in inputs:
                 raise ValueError(
-                    f"estimator.measure: {ch!r} is not a {self.vehicle} state ({', '.join(names)})"
+                    f"estimator.measure: {ch!r} is not a {self.vehicle} state or measurable "
+                    f"input ({', '.join(names + inputs)})"
                 )
         if self.controller.q is not None and len(self.controller.q) != len(names):
             raise ValueError(

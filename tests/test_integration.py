@@ -215,3 +215,44 @@ def test_a_motorcycle_without_control_falls_and_still_records(tmp_path: Path) ->
     assert rrd_verify(tmp_path / "o" / "nofb.rrd").returncode == 0
     s = summarize(tmp_path / "o" / "nofb.rrd")
     assert s.time_range is not None and s.time_range[1] == pytest.approx(m["failed_at_s"])
+
+
+def test_odometry_channels_replace_the_command_in_the_prediction(tmp_path: Path) -> None:
+    # The plant executes the command plus seeded input noise; wheel odometry and a yaw
+    # gyro see what it executed, the command alone does not. GPS only at 1 Hz.
+    text = BASE.replace("duration: 3.0", "duration: 20.0") + (
+        "disturbance: {input_noise_std: [0.2, 0.2]}\n"
+        "estimator: {kind: ekf, measure: [x, y, v, omega], noise_std: [0.05, 0.05, 0.01, 0.005],"
+        " rate_hz: [1, 1, 100, 100], process_var: 0.001, initial_std: 0.1}\n"
+    )
+    path = scenario_file(tmp_path, "odo", text)
+    with_odo = run(scenario=load(path), out_dir=tmp_path).metrics["estimation_rmse"]
+    without = run(
+        scenario=load(
+            path,
+            [
+                "estimator.measure=[x, y]",
+                "estimator.noise_std=[0.05, 0.05]",
+                "estimator.rate_hz=[1, 1]",
+                "name=noodo",
+            ],
+        ),
+        out_dir=tmp_path,
+    ).metrics["estimation_rmse"]
+    assert with_odo["theta"] < 0.7 * without["theta"], (with_odo, without)  # measured 0.51
+    assert with_odo["x"] < without["x"] and with_odo["y"] < without["y"]
+
+
+def test_sensors_put_due_odometry_in_place_of_the_command() -> None:
+    from harness.sensors import Sensors
+    from models.unicycle import unicycle_model
+
+    s = Sensors.build(unicycle_model(), ["x", "omega"], [0.1, 1e-9], [100.0, 50.0], 100.0)
+    assert list(s.idx) == [0] and list(s.inputs.idx) == [1]
+    rng = np.random.default_rng(0)
+    cmd, executed = np.array([1.0, 0.5]), np.array([0.9, 0.3])
+    u0 = s.input_for_prediction(cmd, executed, 0, rng)  # step 0: the 50 Hz gyro is due
+    u1 = s.input_for_prediction(cmd, executed, 1, rng)  # step 1: it is not
+    assert u0[0] == 1.0 and abs(u0[1] - 0.3) < 1e-8
+    assert np.array_equal(u1, cmd)
+    assert np.isnan(s.noise_std_by_state(3)[1]) and s.noise_std_by_state(3)[0] == 0.1
