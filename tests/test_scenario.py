@@ -52,7 +52,7 @@ def test_defaults_and_name_from_stem(tmp_path: Path) -> None:
         (GOOD.replace("path: circle", "path: slalom"), "reference.path 'slalom' is not a unicycle"),
         (GOOD + "initial_error: {psi: 0.1}\n", "initial_error.psi is not a unicycle state"),
         (GOOD + "estimator: {kind: ekf, measure: [x, y], noise_std: [0.1]}\n", "noise_std has 1"),
-        (GOOD + "estimator: {kind: ekf, measure: [v], noise_std: [0.1]}\n", "estimator.measure"),
+        (GOOD + "estimator: {kind: ekf, measure: [psi], noise_std: [0.1]}\n", "estimator.measure"),
     ],
 )
 def test_bad_scenarios_name_file_and_field(tmp_path: Path, text: str, field: str) -> None:
