@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -13,7 +12,8 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT, cli, rrd_verify
+
 SHORT = """\
 name: short
 vehicle: unicycle
@@ -25,27 +25,6 @@ initial_error: {x: 0.1, y: -0.1, theta: 0.05}
 controller: {kind: hinf, rate_hz: 100, r: 0.1, rho: 10.0, q: [10, 10, 10]}
 """
 VOLATILE = ("wall_time_s", "timing")
-
-
-def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "CI": "true", "PYTHONPATH": str(ROOT)}
-    return subprocess.run(
-        [sys.executable, "-m", "harness", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
-
-
-def rrd_verify(path: Path) -> subprocess.CompletedProcess[str]:
-    exe = shutil.which("rerun")
-    assert exe is not None, "the rerun CLI from rerun-sdk is not on PATH"
-    env = {**os.environ, "RERUN_ANALYTICS": "0"}
-    return subprocess.run(
-        [exe, "rrd", "verify", str(path)], capture_output=True, text=True, env=env, timeout=120
-    )
 
 
 @pytest.mark.parametrize(

@@ -4,9 +4,6 @@ land in the metrics, the suite catches regressions, runs are deterministic."""
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,8 +12,8 @@ import pytest
 from harness.record_read import read_column, read_text, summarize
 from harness.run import run
 from harness.scenario import load
+from tests.helpers import cli, rrd_verify
 
-ROOT = Path(__file__).resolve().parents[1]
 BASE = """\
 vehicle: unicycle
 duration: 3.0
@@ -32,18 +29,6 @@ def scenario_file(tmp_path: Path, name: str, text: str = BASE, plant: str = "mod
     p = tmp_path / f"{name}.yaml"
     p.write_text(text.replace("PLANT", plant))
     return p
-
-
-def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "CI": "true", "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
-    return subprocess.run(
-        [sys.executable, "-m", "harness", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=600,
-    )
 
 
 def test_recording_of_a_mujoco_run_holds_the_run(tmp_path: Path) -> None:
@@ -210,8 +195,6 @@ def test_a_motorcycle_without_control_falls_and_still_records(tmp_path: Path) ->
     assert "exceeds 1 rad" in m["message"]
     assert 0.5 < m["failed_at_s"] < 3.0
     assert m["sim_time_s"] == pytest.approx(m["failed_at_s"])
-    from tests.test_cli import rrd_verify
-
     assert rrd_verify(tmp_path / "o" / "nofb.rrd").returncode == 0
     s = summarize(tmp_path / "o" / "nofb.rrd")
     assert s.time_range is not None and s.time_range[1] == pytest.approx(m["failed_at_s"])

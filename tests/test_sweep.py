@@ -5,9 +5,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +26,7 @@ from harness.sweep import (
     write_table,
 )
 from models.errors import ScenarioError
+from tests.helpers import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 # The paper's model as plant (MuJoCo is not the point here), 3 s, seeded input noise so
@@ -296,18 +294,6 @@ def test_ray_backend_gives_the_local_rows(
 
 
 # ---------------------------------------------------------------- command line
-
-
-def cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "CI": "true", "PYTHONPATH": str(ROOT)}
-    return subprocess.run(
-        [sys.executable, "-m", "harness", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
 
 
 def test_cli_sweep_prints_the_table(scenario: Path, local: tuple, tmp_path: Path) -> None:

@@ -1,0 +1,34 @@
+"""What several test files need: the command line as a user runs it, and Rerun's verifier."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cli(*args: str, cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess[str]:
+    """`python -m harness ARGS` in a subprocess, as CI runs it (quiet, headless)."""
+    env = {**os.environ, "CI": "true", "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+    return subprocess.run(
+        [sys.executable, "-m", "harness", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=timeout,
+    )
+
+
+def rrd_verify(path: Path) -> subprocess.CompletedProcess[str]:
+    """`rerun rrd verify PATH` with the CLI that ships in rerun-sdk."""
+    exe = shutil.which("rerun")
+    assert exe is not None, "the rerun CLI from rerun-sdk is not on PATH"
+    env = {**os.environ, "RERUN_ANALYTICS": "0"}
+    return subprocess.run(
+        [exe, "rrd", "verify", str(path)], capture_output=True, text=True, env=env, timeout=120
+    )
