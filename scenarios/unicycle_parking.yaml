@@ -1,6 +1,7 @@
 # Fig. 7.4: the parallel-parking manoeuvre (forward, stop, reverse into the slot, stop)
-# under H-infinity control on the MuJoCo robot. At the stops (v = 0) the linearized
-# model loses stabilizability; on_infeasible: hold keeps the last gain there.
+# under H-infinity control on the MuJoCo robot. Below about 0.32 m/s rho = 10 is
+# infeasible (min_rho ~ sqrt(q)/v), and at the stops (v = 0) every rho is;
+# on_infeasible: hold keeps the last feasible gain there.
 vehicle: unicycle
 duration: 30.0
 seed: 0
