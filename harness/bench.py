@@ -264,7 +264,8 @@ def format_all(f: dict[str, Any]) -> str:
             continue
         op, bound = TARGETS[key]
         ok = "meets" if f["meets"][key] else "MISSES"
-        lines.append(f"{label.ljust(w)}{value:>10}  {op} {bound:g}  {ok}")
+        target = f"{100 * bound:g} %" if key == "recording_share" else f"{bound:g}"
+        lines.append(f"{label.ljust(w)}{value:>10}  {op} {target}  {ok}")
     m = f["machine"]
     lines.append(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}")
     return "\n".join(lines)
