@@ -6,6 +6,7 @@ and with which fields of the scenario.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -187,6 +188,16 @@ def build_estimator(scn: Scenario, model: Model, sensors: Sensors) -> Estimator 
 def build(scn: Scenario) -> Setup:
     plant = build_plant(scn)
     params = getattr(plant, "params", None) if scn.vehicle == "motorcycle" else None
+    if params is not None and scn.controller.model_terms:
+        from harness.plants_motorcycle import MujocoMotorcyclePlant
+
+        assert isinstance(plant, MujocoMotorcyclePlant)  # the schema allows no other
+        terms = set(scn.controller.model_terms)
+        params = dataclasses.replace(
+            params,
+            kappa=plant.gyro_kappa if "gyroscopic" in terms else 0.0,
+            lean_steer="lean_steer" in terms,
+        )
     if scn.vehicle == "unicycle":
         from models.unicycle import unicycle_model
 

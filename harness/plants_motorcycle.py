@@ -115,6 +115,10 @@ class MujocoMotorcyclePlant:
       params: nominal MotorcycleParams (p, b, h, g) measured on the compiled model at
         mass_scale 1: wheelbase, CoM distance ahead of the rear contact, CoM height.
       model: motorcycle_model(params), the paper model whose state this plant reports.
+      gyro_kappa: the wheels' gyroscopic ratio kappa = I_s / (m h r_w) of the nominal model
+        (`MotorcycleParams.kappa`, an opt-in model term; `params` keeps kappa = 0): each
+        wheel's inertia about its spin axis over its tyre radius, summed, / (m h), m the total
+        mass (with equal radii exactly I_s / (m h r_w)). Mass-scale invariant.
       mjmodel / mjdata: the compiled MuJoCo model (masses scaled) and its data.
     """
 
@@ -178,6 +182,7 @@ class MujocoMotorcyclePlant:
         self.params = MotorcycleParams()  # placeholder until measured (reset reads p)
         self.params = self._measure_params()
         self.model = motorcycle_model(self.params)
+        self.gyro_kappa = self._measure_gyro_kappa()
         if mass_scale != 1.0:
             # Uniform scaling keeps every CoM, hence b and h; setConst refreshes the derived
             # quantities (subtree masses, constraint weights).
@@ -205,6 +210,21 @@ class MujocoMotorcyclePlant:
             h=float(com[2]),
             g=float(-m.opt.gravity[2]),
         )
+
+    def _measure_gyro_kappa(self) -> float:
+        """sum_w I_w / r_w / (m h) [-]: I_w the wheel's inertia about its hinge (spin) axis."""
+        m = self.mjmodel
+        ratio = 0.0
+        for body, tyre in ((self._rear, self._rear_tyre), (self._front, self._front_tyre)):
+            jnt = int(m.body_jntadr[body])
+            R9 = np.zeros(9)
+            mujoco.mju_quat2Mat(R9, m.body_iquat[body])
+            R = R9.reshape(3, 3)  # inertial frame -> body frame
+            axis = R.T @ m.jnt_axis[jnt]  # spin axis in the principal-axes frame
+            spin = float(axis @ (m.body_inertia[body] * axis)) / float(axis @ axis)
+            ratio += spin / float(m.geom_size[tyre, 0])
+        mass = float(np.sum(m.body_mass))
+        return ratio / (mass * self.params.h)
 
     def _measure_sink(self) -> float:
         """Static vertical offset [m] of the frame when it stands still on its tyres."""

@@ -5,11 +5,17 @@ The rear contact (x, y) follows a planar path at constant speed v_d = `speed`; p
 the path's tangent angle (unwrapped, continuous), sigma_d its curvature, and
 delta_d = atan(p sigma_d) (sigma = tan(delta) / p). The feedforward u* of eq. 7.82 is
 (v_dot_d, delta_dot_d) = (0, p sigma_dot_d / (1 + (p sigma_d)^2)).
+With params.lean_steer (sigma = tan(delta) / (p cos(phi))), delta_d = atan(w),
+w = p sigma_d cos(phi_d), and delta_dot_d = w_dot / (1 + w^2),
+w_dot = p (sigma_dot_d cos(phi_d) - sigma_d sin(phi_d) phi_dot_d).
 
 The lean. Row 5 of the corrected model (DESIGN.md 3.5) reads
 
-    h phi_ddot = g sin(phi) + cos(phi) [ (1 + h sigma sin(phi)) sigma v^2 + b psi_ddot ],
+    h phi_ddot = g sin(phi) + cos(phi) [ (1 + kappa + h sigma sin(phi)) sigma v^2 + b psi_ddot ],
     psi_ddot = v_dot sigma + v sigma_dot.                                      (R)
+
+(kappa = params.kappa, the wheels' gyroscopic ratio, 0 by default; sigma, psi_ddot are the
+path's, whatever the steering kinematics.)
 
 - lean="exact" (default): phi_d(t) is the bounded solution of (R) along the path (stable
   inversion of the unstable roll mode), so x_ref(t), u_ref(t) is an exact trajectory of
@@ -87,12 +93,13 @@ def balance_lean(
 ) -> FloatArray:
     """Quasi-static lean [rad]: the root of (R) with phi_ddot = 0 (DESIGN.md 3.7), vectorized.
 
-    Divided by cos(phi): H(phi) = g tan(phi) + c + k sin(phi) = 0, c = sigma v^2 + b psi_ddot,
+    Divided by cos(phi): H(phi) = g tan(phi) + c + k sin(phi) = 0,
+    c = (1 + kappa) sigma v^2 + b psi_ddot,
     k = h sigma^2 v^2 >= 0. H' = g / cos^2(phi) + k cos(phi) > 0 on (-pi/2, pi/2): one root,
     found by Newton's method from the small-angle guess atan(-c / g).
     """
     sigma = np.asarray(sigma, dtype=np.float64)
-    c = sigma * np.asarray(v) ** 2 + p.b * np.asarray(psi_ddot)
+    c = (1.0 + p.kappa) * sigma * np.asarray(v) ** 2 + p.b * np.asarray(psi_ddot)
     k = p.h * sigma**2 * np.asarray(v) ** 2
     phi = np.arctan(-c / p.g)
     lim = 0.5 * math.pi - 1e-9
@@ -108,11 +115,11 @@ def balance_lean(
 def roll_accel(
     phi: FloatArray, sigma: FloatArray, v: FloatArray, psi_ddot: FloatArray, p: MotorcycleParams
 ) -> FloatArray:
-    """phi_ddot [rad/s^2] from (R): (1/h) {g sin phi + cos phi [(1 + h sigma sin phi) sigma v^2
-    + b psi_ddot]} (row 5 of eq. 7.71, corrected as in DESIGN.md 3.5)."""
+    """phi_ddot [rad/s^2] from (R): (1/h) {g sin phi + cos phi [(1 + kappa + h sigma sin phi)
+    sigma v^2 + b psi_ddot]} (row 5 of eq. 7.71, corrected as in DESIGN.md 3.5)."""
     s, c = np.sin(phi), np.cos(phi)
     return np.asarray(
-        (p.g * s + c * ((1.0 + p.h * sigma * s) * sigma * v**2 + p.b * psi_ddot)) / p.h
+        (p.g * s + c * ((1.0 + p.kappa + p.h * sigma * s) * sigma * v**2 + p.b * psi_ddot)) / p.h
     )
 
 
@@ -244,8 +251,10 @@ def solve_lean(
     def jac(t: FloatArray, y: FloatArray) -> FloatArray:
         v, sigma, psi_dd = turning(t)
         s, c = np.sin(y[0]), np.cos(y[0])
-        # d/dphi of h phi_ddot: g c - s [(1 + h sigma s) sigma v^2 + b psi_dd] + c^2 h sigma^2 v^2
-        d = (p.g * c - s * ((1.0 + p.h * sigma * s) * sigma * v**2 + p.b * psi_dd)) / p.h
+        # d/dphi of h phi_ddot:
+        # g c - s [(1 + kappa + h sigma s) sigma v^2 + b psi_dd] + c^2 h sigma^2 v^2
+        k = 1.0 + p.kappa
+        d = (p.g * c - s * ((k + p.h * sigma * s) * sigma * v**2 + p.b * psi_dd)) / p.h
         d = d + c**2 * sigma**2 * v**2
         J = np.zeros((2, 2, len(t)))
         J[0, 1] = 1.0
@@ -324,8 +333,15 @@ class MotorcycleReference:
         v, v_dot, sigma, sigma_dot, _ = _turning(r)
         phi, phi_dot = self._roll(t, r)
         P = self.params.p
-        delta = np.arctan(P * sigma)  # sigma = tan(delta) / p
-        delta_dot = P * sigma_dot / (1.0 + (P * sigma) ** 2)
+        if self.params.lean_steer:
+            # sigma = tan(delta) / (p cos(phi)): delta = atan(w), w = p sigma cos(phi).
+            c, s = np.cos(phi), np.sin(phi)
+            w = P * sigma * c
+            delta = np.arctan(w)
+            delta_dot = P * (sigma_dot * c - sigma * s * phi_dot) / (1.0 + w**2)
+        else:
+            delta = np.arctan(P * sigma)  # sigma = tan(delta) / p
+            delta_dot = P * sigma_dot / (1.0 + (P * sigma) ** 2)
         x = np.column_stack([r[0, :, 0], r[0, :, 1], psi, phi, phi_dot, v, delta])
         return x, np.column_stack([v_dot, delta_dot]), r[:3]
 

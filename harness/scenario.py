@@ -98,6 +98,11 @@ class ControllerConfig(_Strict):
     """Flatness only: closed-loop poles of each double integrator (eq. 7.55) [1/s]."""
     xi_min: Num = Field(0.1, gt=0.0)
     """Flatness only: smallest |xi| [m/s] before the singularity guard clamps it."""
+    model_terms: list[Literal["gyroscopic", "lean_steer"]] = Field(default_factory=list)
+    """Motorcycle on the MuJoCo plant only: terms added to the seed's point-mass model for
+    the controller, the filter and the reference. gyroscopic: the wheels' spin torque
+    (kappa = I_s / (m h r_w), read from the MJCF); lean_steer: curvature
+    tan(delta) / (p cos(phi)). Empty (the default): the seed's corrected model."""
 
     @model_validator(mode="after")
     def _check(self) -> ControllerConfig:
@@ -207,6 +212,13 @@ class Scenario(_Strict):
             raise ValueError(
                 "controller.kind flatness cannot drive path 'parking': the manoeuvre stops, "
                 "where the flat compensator is singular (xi = 0); use hinf or lqr"
+            )
+        if self.controller.model_terms and (
+            self.vehicle != "motorcycle" or self.plant.kind != "mujoco"
+        ):
+            raise ValueError(
+                "controller.model_terms extends the motorcycle model for the MuJoCo plant "
+                "(its kappa comes from the MJCF); use vehicle motorcycle, plant.kind mujoco"
             )
         if self.estimator.kind == "dkf" and self.vehicle != "unicycle":
             raise ValueError("estimator.kind dkf is defined for the unicycle only")

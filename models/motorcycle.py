@@ -5,6 +5,10 @@ The equations are the seed's eqs. 7.66-7.73 in the corrected form of DESIGN.md s
 cos(x4) inside the bracket, 7.73 drops 1/h in row 5 of G). The Jacobians (the seed's
 7.74-7.78) are re-derived here and tested against finite differences.
 
+Two opt-in terms (MotorcycleParams.kappa, .lean_steer; off by default, and then the
+arithmetic is the seed's, bit for bit): the wheels' gyroscopic roll moment, a factor
+(1 + kappa) on the centripetal term, and lean-steer kinematics sigma = tan(delta) / (p cos phi).
+
 States x = (x [m], y [m], psi [rad], phi [rad], phi_dot [rad/s], v [m/s], delta [rad]),
 phi positive leaning right (to the outside of a left turn).
 Inputs u = (v_dot [m/s^2], delta_dot [rad/s]).
@@ -31,24 +35,50 @@ class MotorcycleParams:
     b: float = 0.6  # horizontal distance of the CoM ahead of the rear contact [m]
     h: float = 0.55  # CoM height above the ground [m]
     g: float = 9.81  # gravity [m/s^2]
+    # Opt-in model terms (defaults reproduce the seed's point-mass model bit for bit):
+    # kappa = I_s / (m h r_w), the wheels' gyroscopic ratio (I_s: both wheels' spin inertias,
+    # r_w: wheel radius, m: total mass); it scales the centripetal roll term by (1 + kappa).
+    kappa: float = 0.0
+    # lean_steer: the path curvature is sigma = tan(delta) / (p cos(phi)) (lean-steer
+    # kinematics) instead of tan(delta) / p.
+    lean_steer: bool = False
 
 
 def drift(x: FloatArray, p: MotorcycleParams) -> FloatArray:
-    """The drift f(x) (7,) of eq. 7.72 (corrected eq. 7.73, first vector)."""
+    """The drift f(x) (7,) of eq. 7.72 (corrected eq. 7.73, first vector).
+
+    Row 5: h phi_ddot = g sin phi + cos phi [(1 + kappa + h sigma sin phi) sigma v^2
+    + b psi_ddot], psi_ddot = d/dt (v sigma). With lean_steer, sigma = tan(delta) / (p cos phi)
+    and psi_ddot holds v sigma tan(phi) phi_dot, which is not an input term: it is drift.
+    """
     psi, phi, phi_dot, v, delta = x[2], x[3], x[4], x[5], x[6]
     sigma = np.tan(delta) / p.p  # path curvature [1/m]
+    if p.lean_steer:
+        sigma = sigma / np.cos(phi)
     s4, c4 = np.sin(phi), np.cos(phi)
-    roll = (p.g * s4 + c4 * (1.0 + p.h * sigma * s4) * sigma * v**2) / p.h
+    num = p.g * s4 + c4 * (1.0 + p.kappa + p.h * sigma * s4) * sigma * v**2
+    if p.lean_steer:
+        # b cos(phi) * (d sigma / d phi) v phi_dot, d sigma / d phi = sigma tan(phi).
+        num = num + p.b * c4 * v * sigma * np.tan(phi) * phi_dot
+    roll = num / p.h
     return np.array([v * np.cos(psi), v * np.sin(psi), v * sigma, phi_dot, roll, 0.0, 0.0])
 
 
 def input_gain(x: FloatArray, p: MotorcycleParams) -> FloatArray:
-    """G(x) (7 x 2) of eq. 7.72 (corrected eq. 7.73: the 1/h of row 5 restored)."""
+    """G(x) (7 x 2) of eq. 7.72 (corrected eq. 7.73: the 1/h of row 5 restored).
+
+    With lean_steer the cos x4 of row 5 cancels the 1 / cos x4 of sigma: row 5 is then
+    (b/h) (tan x7 / p, x6 / (p cos^2 x7)).
+    """
     phi, v, delta = x[3], x[5], x[6]
     c4, c7 = np.cos(phi), np.cos(delta)
     G = np.zeros((7, 2))
-    G[4, 0] = p.b * c4 * np.tan(delta) / (p.p * p.h)  # (b/h) cos x4 tan x7 / p
-    G[4, 1] = p.b * c4 * v / (p.p * p.h * c7**2)  # (b/h) cos x4 x6 / (p cos^2 x7)
+    if p.lean_steer:
+        G[4, 0] = p.b * np.tan(delta) / (p.p * p.h)  # (b/h) cos x4 sigma
+        G[4, 1] = p.b * v / (p.p * p.h * c7**2)  # (b/h) cos x4 x6 d sigma / d x7
+    else:
+        G[4, 0] = p.b * c4 * np.tan(delta) / (p.p * p.h)  # (b/h) cos x4 tan x7 / p
+        G[4, 1] = p.b * c4 * v / (p.p * p.h * c7**2)  # (b/h) cos x4 x6 / (p cos^2 x7)
     G[5, 0] = 1.0  # x6_dot = u1
     G[6, 1] = 1.0  # x7_dot = u2
     return G
@@ -65,9 +95,12 @@ def jacobians(x: FloatArray, u: FloatArray, p: MotorcycleParams) -> tuple[FloatA
     """A = d/dx [f(x) + G(x) u] (7 x 7) and B = G(x) (7 x 2) at (x, u): eqs. 7.74-7.78.
 
     Row 5 is F5 = (1/h) { g sin x4 + cos x4 [K + M] } with
-    K = (1 + h sigma sin x4) sigma x6^2 and M = b (u1 sigma + u2 x6 / (p cos^2 x7)),
+    K = (1 + kappa + h sigma sin x4) sigma x6^2 and M = b (u1 sigma + u2 x6 / (p cos^2 x7)),
     sigma = tan(x7) / p, sigma' = d sigma / d x7 = 1 / (p cos^2 x7).
+    With lean_steer rows 3 and 5 are those of `_lean_steer_jacobians` instead.
     """
+    if p.lean_steer:
+        return _lean_steer_jacobians(x, u, p)
     psi, phi, v, delta = x[2], x[3], x[5], x[6]
     u1, u2 = u[0], u[1]
     P, b, h, g = p.p, p.b, p.h, p.g
@@ -76,7 +109,7 @@ def jacobians(x: FloatArray, u: FloatArray, p: MotorcycleParams) -> tuple[FloatA
     s7, c7 = np.sin(delta), np.cos(delta)
     sigma = np.tan(delta) / P
     dsigma = 1.0 / (P * c7**2)  # d sigma / d x7
-    K = (1.0 + h * sigma * s4) * sigma * v**2
+    K = (1.0 + p.kappa + h * sigma * s4) * sigma * v**2
     M = b * (u1 * sigma + u2 * v / (P * c7**2))
 
     A = np.zeros((7, 7))
@@ -92,38 +125,88 @@ def jacobians(x: FloatArray, u: FloatArray, p: MotorcycleParams) -> tuple[FloatA
     # Row 4: x4_dot = x5.
     A[3, 4] = 1.0
     # Row 5: d/dx4 = (1/h) { g cos x4 - sin x4 [K + M] + cos x4 dK/dx4 },
-    #        dK/dx4 = h sigma^2 x6^2 cos x4.
+    #        dK/dx4 = h sigma^2 x6^2 cos x4 (kappa-free; K holds kappa).
     A[4, 3] = (g * c4 - s4 * (K + M) + c4 * h * sigma**2 * v**2 * c4) / h
-    # d/dx6 = (1/h) cos x4 [ 2 sigma x6 (1 + h sigma sin x4) + b u2 / (p cos^2 x7) ].
-    A[4, 5] = c4 * (2.0 * sigma * v * (1.0 + h * sigma * s4) + b * u2 / (P * c7**2)) / h
-    # d/dx7 = (1/h) cos x4 [ sigma' x6^2 (1 + 2 h sigma sin x4)
+    # d/dx6 = (1/h) cos x4 [ 2 sigma x6 (1 + kappa + h sigma sin x4) + b u2 / (p cos^2 x7) ].
+    A[4, 5] = c4 * (2.0 * sigma * v * (1.0 + p.kappa + h * sigma * s4) + b * u2 / (P * c7**2)) / h
+    # d/dx7 = (1/h) cos x4 [ sigma' x6^2 (1 + kappa + 2 h sigma sin x4)
     #                        + b (u1 sigma' + 2 u2 x6 sin x7 / (p cos^3 x7)) ].
-    dK7 = dsigma * v**2 * (1.0 + 2.0 * h * sigma * s4)
+    dK7 = dsigma * v**2 * (1.0 + p.kappa + 2.0 * h * sigma * s4)
     dM7 = b * (u1 * dsigma + 2.0 * u2 * v * s7 / (P * c7**3))
     A[4, 6] = c4 * (dK7 + dM7) / h
     # Rows 6, 7: x6_dot = u1, x7_dot = u2 do not depend on x.
     return A, input_gain(x, p)
 
 
+def _lean_steer_jacobians(
+    x: FloatArray, u: FloatArray, p: MotorcycleParams
+) -> tuple[FloatArray, FloatArray]:
+    """A, B with lean_steer: sigma = q / cos x4, q = tan(x7) / p, q' = 1 / (p cos^2 x7).
+
+    cos x4 sigma = q and sigma sin x4 = q tan x4, so row 5 expands to
+    h F5 = g sin x4 + (1 + kappa) q x6^2 + h q^2 tan(x4) x6^2 + b q tan(x4) x5 x6
+           + b q u1 + b x6 u2 q'        (the last two: G(x) u; the rest: drift).
+    """
+    psi, phi, phi_dot, v, delta = x[2], x[3], x[4], x[5], x[6]
+    u1, u2 = u[0], u[1]
+    P, b, h, g, k = p.p, p.b, p.h, p.g, p.kappa
+    s3, c3 = np.sin(psi), np.cos(psi)
+    c4, t4 = np.cos(phi), np.tan(phi)
+    s7, c7 = np.sin(delta), np.cos(delta)
+    q = np.tan(delta) / P
+    dq = 1.0 / (P * c7**2)  # d q / d x7
+    sigma = q / c4
+
+    A = np.zeros((7, 7))
+    # Rows 1, 2, 4: as without lean_steer.
+    A[0, 2] = -v * s3
+    A[0, 5] = c3
+    A[1, 2] = v * c3
+    A[1, 5] = s3
+    A[3, 4] = 1.0
+    # Row 3: x3_dot = x6 q / cos x4.
+    A[2, 3] = v * sigma * t4  # d/dx4 = x6 q sin x4 / cos^2 x4 (new: sigma depends on x4)
+    A[2, 5] = sigma  # d/dx6 = q / cos x4
+    A[2, 6] = v * dq / c4  # d/dx7 = x6 q' / cos x4
+    # Row 5 (tan' = 1 / cos^2):
+    # d/dx4 = (1/h) [ g cos x4 + (h q^2 x6^2 + b q x5 x6) / cos^2 x4 ].
+    A[4, 3] = (g * c4 + (h * q**2 * v**2 + b * q * phi_dot * v) / c4**2) / h
+    # d/dx5 = (1/h) b q tan(x4) x6 (new: the phi_dot term of psi_ddot).
+    A[4, 4] = b * q * t4 * v / h
+    # d/dx6 = (1/h) [ 2 (1 + kappa) q x6 + 2 h q^2 tan(x4) x6 + b q tan(x4) x5 + b u2 q' ].
+    A[4, 5] = (2.0 * (1.0 + k) * q * v + 2.0 * h * q**2 * t4 * v + b * q * t4 * phi_dot) / h
+    A[4, 5] += b * u2 * dq / h
+    # d/dx7 = (1/h) q' [ (1 + kappa) x6^2 + 2 h q tan(x4) x6^2 + b tan(x4) x5 x6 + b u1 ]
+    #         + (1/h) b x6 u2 2 sin x7 / (p cos^3 x7).
+    A[4, 6] = dq * ((1.0 + k) * v**2 + 2.0 * h * q * t4 * v**2 + b * t4 * phi_dot * v + b * u1) / h
+    A[4, 6] += b * v * u2 * 2.0 * s7 / (P * c7**3 * h)
+    return A, input_gain(x, p)
+
+
 def lean_residual(phi: float, sigma: float, v: float, p: MotorcycleParams) -> float:
-    """g sin(phi) + cos(phi) (1 + h sigma sin(phi)) sigma v^2 (DESIGN.md 3.7) [m/s^2]."""
+    """g sin(phi) + cos(phi) (1 + kappa + h sigma sin(phi)) sigma v^2 (DESIGN.md 3.7) [m/s^2].
+
+    sigma is the path curvature; lean_steer changes only which delta gives it.
+    """
     s, c = np.sin(phi), np.cos(phi)
-    return float(p.g * s + c * (1.0 + p.h * sigma * s) * sigma * v**2)
+    return float(p.g * s + c * (1.0 + p.kappa + p.h * sigma * s) * sigma * v**2)
 
 
 def lean_for_turn(sigma: float, v: float, p: MotorcycleParams) -> float:
     """Quasi-static lean phi [rad] on a turn of curvature sigma [1/m] at speed v [m/s].
 
-    Solves g sin(phi) + cos(phi) (1 + h sigma sin(phi)) sigma v^2 = 0 (row 5 of eq. 7.71 with
-    phi_ddot = 0 and psi_ddot = 0) exactly, by a bracketed root find on phi in (-pi/2, 0) for
-    sigma > 0 (a left turn: lean left, phi < 0) and on (0, pi/2) for sigma < 0.
+    Solves g sin(phi) + cos(phi) (1 + kappa + h sigma sin(phi)) sigma v^2 = 0 (row 5 of eq.
+    7.71 with phi_ddot = 0 and psi_ddot = 0) exactly, by a bracketed root find on phi in
+    (-pi/2, 0) for sigma > 0 (a left turn: lean left, phi < 0) and on (0, pi/2) for sigma < 0.
+    The steering angle of that turn is atan(p sigma), or atan(p sigma cos(phi)) with lean_steer.
     """
     k = sigma * v**2
     if k == 0.0:
         return 0.0
     sign = -1.0 if k > 0.0 else 1.0
-    # The residual is +-k at phi = 0 and -+g at phi = -+pi/2: a sign change on the bracket.
-    # With theta = |phi| it reads -g sin(theta) + cos(theta) (1 - h |sigma| sin(theta)) |k|,
+    # The residual is +-(1 + kappa) k at phi = 0 and -+g at phi = -+pi/2: a sign change on the
+    # bracket. With theta = |phi| it reads
+    # -g sin(theta) + cos(theta) (1 + kappa - h |sigma| sin(theta)) |k|,
     # strictly decreasing while the last bracket is positive and negative beyond: one root.
     root = brentq(lean_residual, 0.0, sign * 0.5 * np.pi, args=(sigma, v, p), xtol=1e-15)
     return float(root)

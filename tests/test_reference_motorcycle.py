@@ -201,3 +201,69 @@ def test_bad_arguments_raise() -> None:
         motorcycle_reference("circle", speed=-1.0, params=P)
     with pytest.raises(ValueError, match="repeats"):
         motorcycle_reference("waypoints", speed=5.0, params=P, waypoints=[[0, 0], [0, 0]])
+
+
+# ----------------------------------------------------------------------------- opt-in terms
+
+TERMS = MotorcycleParams(kappa=0.04, lean_steer=True)
+
+
+@pytest.mark.parametrize("path", ["circle", "slalom", "lane_change"])
+@pytest.mark.parametrize(
+    "params",
+    [TERMS, MotorcycleParams(kappa=0.04), MotorcycleParams(lean_steer=True)],
+    ids=["both", "kappa", "lean_steer"],
+)
+def test_reference_with_model_terms_is_a_trajectory_of_that_model(
+    path: str, params: MotorcycleParams
+) -> None:
+    """With kappa and lean-steer kinematics the reference is a trajectory of the model with
+    those params (f = models.motorcycle.f, tested against the written-out rows there), and
+    delta_d = atan(p sigma_d cos(phi_d))."""
+    ref = motorcycle_reference(path, speed=SPEED, params=params)
+    t = _times(ref, 200)
+    h = 1e-5
+    X, U = ref.states(t), ref.inputs(t)
+    dX = (ref.states(t + h) - ref.states(t - h)) / (2 * h)
+    F = np.array([mm.f(x, u, params) for x, u in zip(X, U, strict=True)])
+    err, scale = np.max(np.abs(dX - F), axis=0), np.max(np.abs(F), axis=0)
+    assert np.all(err <= 1e-4 * np.maximum(scale, 1e-2)), (err, scale)
+    assert err[4] < 1e-9  # the roll equation residual [rad/s^2]
+    Fl = ref.flats(t)
+    (xd, yd), (xdd, ydd) = Fl[1].T, Fl[2].T
+    sigma = (xd * ydd - yd * xdd) / np.hypot(xd, yd) ** 3
+    c4 = np.cos(X[:, 3]) if params.lean_steer else 1.0
+    np.testing.assert_allclose(X[:, 6], np.arctan(P.p * sigma * c4), rtol=0, atol=1e-12)
+    # The model with the defaults is not satisfied by this reference (the terms matter).
+    F0 = np.array([f_inline(x, u) for x, u in zip(X, U, strict=True)])
+    assert np.max(np.abs(F0[:, 4] - dX[:, 4])) > 1e-4
+
+
+def test_circle_lean_with_gyroscopic_term() -> None:
+    ref = motorcycle_reference("circle", speed=SPEED, params=TERMS)
+    phi = ref.state(0.0)[3]
+    assert phi == pytest.approx(mm.lean_for_turn(1.0 / 20.0, SPEED, TERMS), abs=1e-12)
+    assert phi < _ref("circle").state(0.0)[3] < 0.0  # (1 + kappa) leans a little further
+    assert ref.state(0.0)[6] == pytest.approx(math.atan(P.p * math.cos(phi) / 20.0), abs=1e-14)
+
+
+def test_defaults_reference_arithmetic_unchanged() -> None:
+    """Explicit default params give the bit-identical reference (kappa = 0.0 adds exactly)."""
+    a = _ref("slalom")
+    b = motorcycle_reference(
+        "slalom", speed=SPEED, params=MotorcycleParams(kappa=0.0, lean_steer=False)
+    )
+    t = _times(a, 50)
+    np.testing.assert_array_equal(a.states(t), b.states(t))
+    np.testing.assert_array_equal(a.inputs(t), b.inputs(t))
+    rng = np.random.default_rng(5)
+    sigma, v, psi_dd = rng.uniform(-0.2, 0.2, 50), rng.uniform(1, 15, 50), rng.normal(size=50)
+    c, k = sigma * v**2 + P.b * psi_dd, P.h * sigma**2 * v**2
+    phi = np.arctan(-c / P.g)
+    for _ in range(60):  # the seed's Newton iteration, verbatim
+        cp = np.cos(phi)
+        step = (P.g * np.tan(phi) + c + k * np.sin(phi)) / (P.g / cp**2 + k * cp)
+        phi = np.clip(phi - step, -0.5 * math.pi + 1e-9, 0.5 * math.pi - 1e-9)
+        if np.all(np.abs(step) < 1e-15):
+            break
+    np.testing.assert_array_equal(balance_lean(sigma, v, psi_dd, P), phi)

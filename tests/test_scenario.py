@@ -53,6 +53,8 @@ def test_defaults_and_name_from_stem(tmp_path: Path) -> None:
         (GOOD + "initial_error: {psi: 0.1}\n", "initial_error.psi is not a unicycle state"),
         (GOOD + "estimator: {kind: ekf, measure: [x, y], noise_std: [0.1]}\n", "noise_std has 1"),
         (GOOD + "estimator: {kind: ekf, measure: [psi], noise_std: [0.1]}\n", "estimator.measure"),
+        (GOOD.replace("rho: 10", "rho: 10, model_terms: [gyroscopic]"), "model_terms extends"),
+        (GOOD.replace("rho: 10", "rho: 10, model_terms: [drag]"), "controller.model_terms.0"),
     ],
 )
 def test_bad_scenarios_name_file_and_field(tmp_path: Path, text: str, field: str) -> None:
