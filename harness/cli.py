@@ -199,6 +199,10 @@ def main(argv: list[str] | None = None) -> int:
     except UnimotoError as exc:
         print(f"unimoto: {exc}", file=sys.stderr)
         return 1
+    except BrokenPipeError:  # the reader went away (`unimoto run ... | head`): outputs are written
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 128 + 13  # SIGPIPE, as a shell reports it
 
 
 if __name__ == "__main__":
