@@ -26,7 +26,6 @@ Rows whose value is not finite (nan before a solve, a run that blew up) are left
 from __future__ import annotations
 
 import json
-import os
 import re
 import time
 from collections.abc import Sequence
@@ -37,6 +36,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from harness.atomic import write_atomic
 from harness.result import GeomVisual, RunArrays, tracking_errors
 from models.base import FloatArray
 
@@ -394,6 +394,39 @@ def build_blueprint(arrays: RunArrays) -> rrb.Blueprint:
     )
 
 
+def _write(
+    tmp: Path,
+    arrays: RunArrays,
+    *,
+    scenario_yaml: str,
+    metrics: dict[str, Any],
+    application_id: str,
+    angle_states: Sequence[int] | None,
+) -> None:
+    """Everything of one recording into the file `tmp`, footer included."""
+    rec = rr.RecordingStream(application_id)
+    try:
+        rec.save(tmp, default_blueprint=build_blueprint(arrays))
+        _log_scene(rec, arrays)
+        _log_top(rec, arrays)
+        _log_series(rec, arrays, angle_states=angle_states)
+        rec.log(
+            "/docs/scenario",
+            rr.TextDocument(scenario_yaml, media_type=rr.MediaType.TEXT),
+            static=True,
+        )
+        rec.log(
+            "/docs/metrics",
+            rr.TextDocument(
+                json.dumps(metrics, indent=2, default=_json_default), media_type=rr.MediaType.TEXT
+            ),
+            static=True,
+        )
+        rec.flush()
+    finally:
+        rec.disconnect()  # writes the footer (or closes the stream on an error)
+
+
 def write_recording(
     path: Path,
     arrays: RunArrays,
@@ -415,30 +448,15 @@ def write_recording(
     t0 = time.perf_counter()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.part")
-    rec = rr.RecordingStream(application_id)
-    try:
-        rec.save(tmp, default_blueprint=build_blueprint(arrays))
-        _log_scene(rec, arrays)
-        _log_top(rec, arrays)
-        _log_series(rec, arrays, angle_states=angle_states)
-        rec.log(
-            "/docs/scenario",
-            rr.TextDocument(scenario_yaml, media_type=rr.MediaType.TEXT),
-            static=True,
-        )
-        rec.log(
-            "/docs/metrics",
-            rr.TextDocument(
-                json.dumps(metrics, indent=2, default=_json_default), media_type=rr.MediaType.TEXT
-            ),
-            static=True,
-        )
-        rec.flush()
-        rec.disconnect()  # writes the footer
-        os.replace(tmp, path)
-    except BaseException:
-        rec.disconnect()
-        tmp.unlink(missing_ok=True)
-        raise
+    write_atomic(
+        path,
+        lambda tmp: _write(
+            tmp,
+            arrays,
+            scenario_yaml=scenario_yaml,
+            metrics=metrics,
+            application_id=application_id,
+            angle_states=angle_states,
+        ),
+    )
     return time.perf_counter() - t0

@@ -11,9 +11,7 @@ say what happened.
 from __future__ import annotations
 
 import json
-import os
 import signal
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,13 +20,16 @@ from typing import Any
 
 import numpy as np
 
+from estimators.observability import unobservable_states
 from harness import metrics as metrics_mod
+from harness.atomic import write_atomic, write_text_atomic
 from harness.build import Setup, build
 from harness.reference_table import TabulatedReference
 from harness.result import RunArrays, save_arrays
 from harness.scenario import Scenario, to_yaml
+from models.base import Model
 from models.belief import Belief
-from models.errors import EstimatorError, RiccatiInfeasible, ScenarioError, UnimotoError
+from models.errors import EstimatorError, RiccatiInfeasible, ScenarioError
 
 # Position error [m] beyond which a run is called diverged.
 DIVERGED_POSITION_M = 100.0
@@ -53,38 +54,13 @@ class Outcome:
     arrays: RunArrays = field(repr=False)
 
 
-def _tmp(path: Path) -> Path:
-    return path.with_name(f".{path.name}.part")
-
-
-def _write_text_atomic(path: Path, text: str) -> None:
-    tmp = _tmp(path)
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _write_npz_atomic(path: Path, arrays: RunArrays) -> None:
-    tmp = _tmp(path)
-    try:
-        save_arrays(tmp, arrays)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def _observability_warning(
-    setup: Setup, x: np.ndarray, u: np.ndarray
+    model: Model, C: np.ndarray, x: np.ndarray, u: np.ndarray
 ) -> tuple[int, tuple[str, ...]]:
-    from estimators.observability import unobservable_states
-
-    assert setup.sensors is not None
-    A, _ = setup.model.jacobians(x, u)
-    C = np.eye(setup.model.n)[setup.sensors.idx]
-    missing = unobservable_states(A, C, setup.model.state_names)
-    return setup.model.n - len(missing), missing
+    """(rank, unobservable state names) of the model linearized at (x, u), measured by C."""
+    A, _ = model.jacobians(x, u)
+    missing = unobservable_states(A, C, model.state_names)
+    return model.n - len(missing), missing
 
 
 def simulate(
@@ -128,6 +104,8 @@ def simulate(
     extra: dict[str, Any] = {}
     obs_rank_min = model.n
     unobservable_steps = dict.fromkeys(model.state_names, 0)
+    # Rows of the identity for the measured states: the C of the observability check.
+    C_measured = np.eye(model.n)[setup.sensors.idx if setup.sensors is not None else []]
     checks = 0
     u_prev = u0
     bar = None
@@ -187,7 +165,7 @@ def simulate(
                     extra["failed_at_s"] = t
                     break
                 c0 = clock()
-                rank, missing = _observability_warning(setup, belief.x, u_prev)
+                rank, missing = _observability_warning(model, C_measured, belief.x, u_prev)
                 spent["observability_s"] += clock() - c0
                 obs_rank_min = min(obs_rank_min, rank)
                 checks += 1
@@ -335,11 +313,11 @@ def run(
     rec_s = write_recording(
         rrd_path, arrays, scenario_yaml=to_yaml(scenario), metrics=metrics_mod.clean(metrics)
     )
-    _write_npz_atomic(npz_path, arrays)
+    write_atomic(npz_path, lambda tmp: save_arrays(tmp, arrays))
     metrics["wall_time_s"] = time.perf_counter() - wall0
     metrics["timing"] = {"loop_s": loop_wall, **extra["stage_s"], "recording_s": rec_s}
     metrics = metrics_mod.clean(metrics)
-    _write_text_atomic(json_path, json.dumps(metrics, indent=2) + "\n")
+    write_text_atomic(json_path, json.dumps(metrics, indent=2) + "\n")
     return Outcome(metrics, json_path, rrd_path, npz_path, arrays)
 
 
@@ -355,9 +333,3 @@ def exit_code(status: str, stop: StopFlag | None) -> int:
     if status == "interrupted" and stop is not None and stop.signum is not None:
         return 128 + stop.signum
     return 0 if status == "ok" else 1
-
-
-__all__ = ["run", "simulate", "install_signal_handlers", "exit_code", "StopFlag", "UnimotoError"]
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit("use: python -m harness run SCENARIO.yaml")

@@ -24,13 +24,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Iterable
 from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from harness.atomic import write_text_atomic
 from harness.workers import process_pool
 from models.errors import ScenarioError
 
@@ -230,9 +230,7 @@ def run_suite(
     print_table(results, base)
     if update:
         new = updated_baseline(results, base)
-        tmp = baseline.with_name(f".{baseline.name}.part")
-        tmp.write_text(json.dumps(new, indent=2, sort_keys=False) + "\n")
-        os.replace(tmp, baseline)
+        write_text_atomic(baseline, json.dumps(new, indent=2, sort_keys=False) + "\n")
         print(f"baseline written: {baseline} ({len(results)} scenarios)")
         return 0
     findings = compare(results, base)

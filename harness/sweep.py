@@ -21,7 +21,6 @@ import io
 import itertools
 import json
 import math
-import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +29,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from harness.atomic import write_text_atomic
 from harness.workers import process_pool
 from models.errors import ScenarioError
 
@@ -367,9 +367,7 @@ def write_table(rows: list[dict[str, Any]], out_dir: Path, stem: str) -> tuple[P
         w.writerow({k: _short(v) if isinstance(v, list | dict) else v for k, v in r.items()})
     csv_path, json_path = out_dir / f"{stem}.csv", out_dir / f"{stem}.json"
     for path, text in ((csv_path, buf.getvalue()), (json_path, json.dumps(rows, indent=2) + "\n")):
-        tmp = path.with_name(f".{path.name}.part")
-        tmp.write_text(text)
-        os.replace(tmp, path)
+        write_text_atomic(path, text)
     return csv_path, json_path
 
 
