@@ -37,16 +37,20 @@
           rgba="0.55 0.55 0.6 1"/>
     <joint damping="0" armature="0" frictionloss="0"/>
     <default class="tyre">
-      <!-- Ellipsoid tyre, half-sizes (r, half-width, r); stiff contact for little creep. -->
+      <!-- Ellipsoid tyre, half-sizes (r, half-width, r); stiff contact for little creep.
+           MuJoCo mixes the solref of the two geoms of a contact, so the ground carries the
+           same 2 ms time constant (2x the physics step). Measured on the 20 m circle at 5 m/s
+           (true state fed back): ground at the default 0.02 s with the tyres at 4 ms (12 ms
+           mixed) left the frame 1.45 mrad off its path's heading; 2 ms on both, 0.14 mrad. -->
       <geom type="ellipsoid" size="0.3 0.03 0.3" contype="1" conaffinity="0" condim="3"
-            friction="1 0.005 0.0001" solref="0.004 1" rgba="0.1 0.1 0.1 1"/>
+            friction="1 0.005 0.0001" solref="0.002 1" rgba="0.1 0.1 0.1 1"/>
     </default>
   </default>
 
   <worldbody>
     <light pos="0 0 6" dir="0 0 -1" directional="true"/>
     <geom name="ground" type="plane" size="0 0 0.05" contype="1" conaffinity="3"
-          friction="1 0.005 0.0001" rgba="0.85 0.85 0.8 1"/>
+          friction="1 0.005 0.0001" solref="0.002 1" rgba="0.85 0.85 0.8 1"/>
 
     <body name="rear_frame" pos="0 0 0.3">
       <freejoint name="root"/>
