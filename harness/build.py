@@ -195,7 +195,8 @@ def build(scn: Scenario) -> Setup:
         terms = set(scn.controller.model_terms)
         params = dataclasses.replace(
             params,
-            kappa=plant.gyro_kappa if "gyroscopic" in terms else 0.0,
+            kappa=(plant.gyro_kappa if "gyroscopic" in terms else 0.0)
+            + (plant.crown_kappa if "crown" in terms else 0.0),
             lean_steer="lean_steer" in terms,
         )
     if scn.vehicle == "unicycle":

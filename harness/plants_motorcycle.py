@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from harness.plants_geometry import body_names, visual_geoms
+from harness.plants_health import instability
 from harness.result import GeomVisual
 from models.base import FloatArray
 from models.motorcycle import MotorcycleParams, motorcycle_model
@@ -119,6 +120,13 @@ class MujocoMotorcyclePlant:
         (`MotorcycleParams.kappa`, an opt-in model term; `params` keeps kappa = 0): each
         wheel's inertia about its spin axis over its tyre radius, summed, / (m h), m the total
         mass (with equal radii exactly I_s / (m h r_w)). Mass-scale invariant.
+      crown_kappa: the tyres' crown ratio a / (h - a) (`MotorcycleParams.kappa` too, opt-in):
+        a = w^2 / r is the lateral radius of curvature of the ellipsoid tyre (half-width w,
+        radius r) where it touches the ground. A leaned tyre rolls on its crown, so its contact
+        moves a sin(phi) towards the lean and the bike must lean more: the static balance about
+        the contact, g (h - a) sin(phi) = sigma v^2 (a + (h - a) cos(phi)), is the point-mass
+        balance with a factor 1 + a / ((h - a) cos(phi)) on the centripetal term, taken at
+        cos(phi) = 1 here.
       mjmodel / mjdata: the compiled MuJoCo model (masses scaled) and its data.
     """
 
@@ -183,6 +191,7 @@ class MujocoMotorcyclePlant:
         self.params = self._measure_params()
         self.model = motorcycle_model(self.params)
         self.gyro_kappa = self._measure_gyro_kappa()
+        self.crown_kappa = self._measure_crown_kappa()
         if mass_scale != 1.0:
             # Uniform scaling keeps every CoM, hence b and h; setConst refreshes the derived
             # quantities (subtree masses, constraint weights).
@@ -225,6 +234,13 @@ class MujocoMotorcyclePlant:
             ratio += spin / float(m.geom_size[tyre, 0])
         mass = float(np.sum(m.body_mass))
         return ratio / (mass * self.params.h)
+
+    def _measure_crown_kappa(self) -> float:
+        """a / (h - a) [-], a = w^2 / r the tyres' mean crown radius at the contact [m]."""
+        size = self.mjmodel.geom_size
+        tyres = (self._rear_tyre, self._front_tyre)
+        a = float(np.mean([size[g, 1] ** 2 / size[g, 0] for g in tyres]))
+        return a / (self.params.h - a)
 
     def _measure_sink(self) -> float:
         """Static vertical offset [m] of the frame when it stands still on its tyres."""
@@ -440,8 +456,9 @@ class MujocoMotorcyclePlant:
         """None while the bike is up, else why not: NaN, a non-tyre ground contact (latched
         since reset), or |roll| > 1 rad."""
         d = self.mjdata
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            return "state is not finite"
+        unstable = instability(d)
+        if unstable is not None:
+            return unstable
         if self._touch is not None:
             return f"{self._touch} touched the ground"
         phi = yaw_pitch_roll(d.xmat[self._frame].reshape(3, 3))[2]

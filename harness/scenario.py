@@ -98,11 +98,13 @@ class ControllerConfig(_Strict):
     """Flatness only: closed-loop poles of each double integrator (eq. 7.55) [1/s]."""
     xi_min: Num = Field(0.1, gt=0.0)
     """Flatness only: smallest |xi| [m/s] before the singularity guard clamps it."""
-    model_terms: list[Literal["gyroscopic", "lean_steer"]] = Field(default_factory=list)
+    model_terms: list[Literal["gyroscopic", "crown", "lean_steer"]] = Field(default_factory=list)
     """Motorcycle on the MuJoCo plant only: terms added to the seed's point-mass model for
     the controller, the filter and the reference. gyroscopic: the wheels' spin torque
-    (kappa = I_s / (m h r_w), read from the MJCF); lean_steer: curvature
-    tan(delta) / (p cos(phi)). Empty (the default): the seed's corrected model."""
+    (kappa = I_s / (m h r_w), read from the MJCF); crown: the leaned tyre's contact shift
+    (kappa += a / (h - a), a = w^2 / r the tyre's crown radius, read from the MJCF);
+    lean_steer: curvature tan(delta) / (p cos(phi)). Empty (the default): the seed's
+    corrected model."""
 
     @model_validator(mode="after")
     def _check(self) -> ControllerConfig:

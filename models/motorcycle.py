@@ -5,9 +5,10 @@ The equations are the seed's eqs. 7.66-7.73 in the corrected form of DESIGN.md s
 cos(x4) inside the bracket, 7.73 drops 1/h in row 5 of G). The Jacobians (the seed's
 7.74-7.78) are re-derived here and tested against finite differences.
 
-Two opt-in terms (MotorcycleParams.kappa, .lean_steer; off by default, and then the
-arithmetic is the seed's, bit for bit): the wheels' gyroscopic roll moment, a factor
-(1 + kappa) on the centripetal term, and lean-steer kinematics sigma = tan(delta) / (p cos phi).
+Opt-in terms (MotorcycleParams.kappa, .lean_steer; off by default, and then the
+arithmetic is the seed's, bit for bit): a factor (1 + kappa) on the centripetal term (the
+wheels' gyroscopic roll moment, the tyres' crown), and lean-steer kinematics
+sigma = tan(delta) / (p cos phi).
 
 States x = (x [m], y [m], psi [rad], phi [rad], phi_dot [rad/s], v [m/s], delta [rad]),
 phi positive leaning right (to the outside of a left turn).
@@ -36,8 +37,9 @@ class MotorcycleParams:
     h: float = 0.55  # CoM height above the ground [m]
     g: float = 9.81  # gravity [m/s^2]
     # Opt-in model terms (defaults reproduce the seed's point-mass model bit for bit):
-    # kappa = I_s / (m h r_w), the wheels' gyroscopic ratio (I_s: both wheels' spin inertias,
-    # r_w: wheel radius, m: total mass); it scales the centripetal roll term by (1 + kappa).
+    # kappa scales the centripetal roll term by (1 + kappa). Its parts: I_s / (m h r_w), the
+    # wheels' gyroscopic ratio (I_s: both wheels' spin inertias, r_w: wheel radius, m: total
+    # mass), and a / (h - a), the tyres' crown (a: crown radius at the contact).
     kappa: float = 0.0
     # lean_steer: the path curvature is sigma = tan(delta) / (p cos(phi)) (lean-steer
     # kinematics) instead of tan(delta) / p.

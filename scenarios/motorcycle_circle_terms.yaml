@@ -9,7 +9,7 @@ duration: 30
 seed: 0
 plant: {kind: mujoco, timestep: 0.001}
 reference: {path: circle, speed: 5.0}
-controller: {kind: hinf, rate_hz: 100, r: 1.0, rho: 10.0, q: [3, 3, 10, 10, 1, 1, 1], on_infeasible: raise_rho, model_terms: [gyroscopic, lean_steer]}
+controller: {kind: hinf, rate_hz: 100, r: 1.0, rho: 10.0, q: [3, 3, 10, 10, 1, 1, 1], on_infeasible: raise_rho, model_terms: [gyroscopic, crown, lean_steer]}
 estimator:
   kind: hinf
   theta: 0.0
