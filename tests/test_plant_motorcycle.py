@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+import logging
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -156,6 +160,28 @@ def test_steady_turn_matches_the_paper_model(plant: MujocoMotorcyclePlant) -> No
     assert np.abs(x[:, 3] - phi).max() < 5e-3  # measured 7e-4 (unstable mode, slow drift)
 
 
+def test_model_terms_explain_the_roll_balance_of_a_steady_turn(
+    plant: MujocoMotorcyclePlant,
+) -> None:
+    """Started at the model's lean for a 20 m circle at 5 m/s, the plant's roll accelerates
+    at 0.109 rad/s^2 with the seed's model (the lean is short of what gyroscopics and crown
+    need) and at -0.008 with kappa = gyro + crown, lean-steer on."""
+    p, sigma, v = plant.params, 1.0 / 20.0, 5.0
+
+    def roll_acceleration(kappa: float) -> float:
+        q = dataclasses.replace(p, kappa=kappa, lean_steer=True)
+        phi = lean_for_turn(sigma, v, q)
+        t, x = _run(plant, [0, 0, 0, phi, 0, v, np.arctan(p.p * sigma * np.cos(phi))], [0, 0], 0.3)
+        return 2.0 * float(np.polyfit(t, x[:, 3] - phi, 2)[0])
+
+    seed = roll_acceleration(0.0)
+    terms = roll_acceleration(plant.gyro_kappa + plant.crown_kappa)
+    assert seed > 0.08  # the bike falls out of the seed's lean, towards upright
+    assert abs(terms) < 0.1 * seed
+    assert plant.gyro_kappa == pytest.approx(0.0424, abs=1e-4)
+    assert plant.crown_kappa == pytest.approx(0.03**2 / 0.3 / (p.h - 0.03**2 / 0.3))
+
+
 def test_planar_velocity_is_the_contact_point_rate(plant: MujocoMotorcyclePlant) -> None:
     p = plant.params
     plant.reset(
@@ -167,6 +193,22 @@ def test_planar_velocity_is_the_contact_point_rate(plant: MujocoMotorcyclePlant)
     x1, v1 = plant.state(), plant.planar_velocity()
     np.testing.assert_allclose((x1[:2] - x0[:2]) / 0.001, 0.5 * (v0 + v1), atol=2e-3)
     assert np.hypot(*v0) == pytest.approx(x0[5], rel=1e-3)
+
+
+def test_tyre_contacts_carry_the_tyres_own_time_constant(plant: MujocoMotorcyclePlant) -> None:
+    # MuJoCo mixes the solref of the two geoms of a contact: with the ground at its default
+    # 0.02 s and the tyres at 4 ms the contact had 12 ms, and on the 20 m circle the frame
+    # ran 1.45 mrad off its path's heading (tyre creep); 2 ms on both: 0.14 mrad.
+    import mujoco
+
+    m, d = plant.mjmodel, plant.mjdata
+    plant.reset(np.array([0, 0, 0, 0, 0, 5.0, 0]), np.zeros(2))
+    plant.advance(np.zeros(2), 0.05)
+    tyre = m.geom_solref[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "rear_tyre")]
+    assert d.ncon == 2
+    for c in d.contact[: d.ncon]:
+        np.testing.assert_array_equal(c.solref, tyre)
+    assert tyre[0] == pytest.approx(2 * m.opt.timestep)
 
 
 def test_determinism_bit_identical(plant: MujocoMotorcyclePlant) -> None:
@@ -194,6 +236,26 @@ def test_ground_touch_is_a_failure(plant: MujocoMotorcyclePlant) -> None:
     assert plant.failure() is None
     plant.mjdata.qvel[0] = np.nan
     assert plant.failure() == "state is not finite"
+
+
+def test_a_huge_command_is_a_divergence_logged_without_a_log_file(
+    plant: MujocoMotorcyclePlant,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    # A finite but absurd steering rate: MuJoCo ignores such a ctrl and warns; the plant
+    # must say so rather than go on from a state the command never produced.
+    monkeypatch.chdir(tmp_path)
+    plant.reset(np.array([0, 0, 0, 0, 0, 5.0, 0]), np.zeros(2))
+    with caplog.at_level(logging.WARNING, logger="mujoco"):
+        plant.advance(np.array([0.0, 1e200]), DT)
+    message = plant.failure()
+    assert message is not None and "not finite" in message and "BADCTRL" in message
+    assert any("CTRL" in r.getMessage() for r in caplog.records)
+    assert list(tmp_path.iterdir()) == []  # no MUJOCO_LOG.TXT
+    plant.reset(np.zeros(7), np.zeros(2))
+    assert plant.failure() is None  # the warning counters start again at a reset
 
 
 def test_trail_and_head_angle(plant: MujocoMotorcyclePlant) -> None:
