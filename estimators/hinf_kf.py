@@ -78,7 +78,7 @@ def hinf_update(
     x_minus (n,), P_minus (n x n), z (k,), C (k x n), R (k x k), W (n x n)
     -> (x (n,), P = P^- D (n x n)). `innovation` (k,) replaces z - C x^- when given
     (the caller's wrapped angle residual). Raises EstimatorError when theta > 0 and
-    P^-^-1 - theta W + C'R^-1 C is not positive definite.
+    P^-^-1 - theta W + C'R^-1 C is not positive definite, or when D is singular.
     """
     n = len(x_minus)
     if theta != 0.0:
@@ -86,7 +86,13 @@ def hinf_update(
         if not smallest > 0.0:
             raise refuse_theta(theta, smallest, "at run time")
     Rinv_C = np.linalg.solve(R, C)  # R^-1 C (k x n)
-    D = np.linalg.inv(np.eye(n) - theta * W @ P_minus + C.T @ Rinv_C @ P_minus)  # D, eq. 7.115
+    try:  # D, eq. 7.115
+        D = np.linalg.inv(np.eye(n) - theta * W @ P_minus + C.T @ Rinv_C @ P_minus)
+    except np.linalg.LinAlgError:
+        raise EstimatorError(
+            "H-infinity Kalman filter: D of eq. 7.115 is singular (the covariance P^- has "
+            "run off: the estimate has diverged)"
+        ) from None
     K = P_minus @ D @ Rinv_C.T  # K = P^- D C' R^-1 (R symmetric), eq. 7.115
     y = z - C @ x_minus if innovation is None else innovation
     x = x_minus + K @ y  # x = x^- + K (y - C x^-), eq. 7.115

@@ -48,7 +48,9 @@ class Plant(Protocol):
         steering rate). The model plant executes exactly what it was told."""
 
     def failure(self) -> str | None:
-        """None while the run may go on, else why not (e.g. 'roll 1.04 rad > 1 rad')."""
+        """None while the run may go on, else why not (e.g. 'roll 1.04 rad > 1 rad').
+
+        A reason that says "not finite" ends the run as `diverged`, any other as `fell`."""
 
     def body_poses(self) -> tuple[FloatArray, FloatArray] | None:
         """World positions (nbody x 3) and wxyz quaternions (nbody x 4), or None."""

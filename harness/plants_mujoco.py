@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 
 from harness.plants_geometry import body_names, visual_geoms
+from harness.plants_health import instability
 from harness.result import GeomVisual
 from models.base import FloatArray, Model, wrap_angle
 from models.unicycle import unicycle_model
@@ -256,11 +257,9 @@ class MujocoUnicyclePlant:
         if self._failure is not None:
             return self._failure
         d = self._d
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            return "state is not finite"
-        for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL):
-            if d.warning[int(w)].number > 0:
-                return f"simulation diverged (MuJoCo {w.name})"
+        unstable = instability(d)
+        if unstable is not None:
+            return unstable
         _, x_, y_, _ = d.qpos[self._qpos0 + 3 : self._qpos0 + 7]
         up = 1.0 - 2.0 * (x_ * x_ + y_ * y_)  # world z of the chassis z axis
         tilt = float(np.arccos(np.clip(up, -1.0, 1.0)))

@@ -190,8 +190,9 @@ def _send_points2d(
     color: Sequence[int],
     radius: float,
 ) -> None:
-    """One Points2D column (one point per time), finite rows only; style logged statically."""
-    ok = np.all(np.isfinite(xy), axis=1)
+    """One Points2D column (one point per time), rows that float32 holds only (a diverged
+    estimate can run past it); style logged statically."""
+    ok = np.all(np.abs(xy) < np.finfo(np.float32).max, axis=1)  # also drops NaN and inf
     if not ok.any():
         return
     # Negative radii are UI points: the same size on screen at any zoom.

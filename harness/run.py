@@ -210,14 +210,16 @@ def simulate(
             u_prev = u
             if bar is not None:
                 bar.update(1)
-    except RiccatiInfeasible as exc:
-        status, message = "infeasible", f"{exc} at t = {count and arrays.t[count - 1]:.3f} s"
-        extra["failed_at_s"] = float(arrays.t[count - 1]) if count else 0.0
-    except EstimatorError as exc:  # e.g. an H-infinity theta that stops being admissible
-        status, message = "diverged", f"estimator: {exc}"
-        extra["failed_at_s"] = float(arrays.t[count - 1]) if count else 0.0
-    except (FloatingPointError, np.linalg.LinAlgError) as exc:
-        status, message = "diverged", f"{type(exc).__name__}: {exc}"
+    except (RiccatiInfeasible, EstimatorError, FloatingPointError, np.linalg.LinAlgError) as exc:
+        t_fail = float(arrays.t[count - 1]) if count else 0.0
+        extra["failed_at_s"] = t_fail
+        if isinstance(exc, RiccatiInfeasible):
+            status, what = "infeasible", str(exc)
+        elif isinstance(exc, EstimatorError):  # e.g. an H-infinity theta no longer admissible
+            status, what = "diverged", f"estimator: {exc}"
+        else:
+            status, what = "diverged", f"{type(exc).__name__}: {exc}"
+        message = f"{what} at t = {t_fail:.3f} s"
     finally:
         if bar is not None:
             bar.close()

@@ -116,6 +116,13 @@ def test_overlarge_theta_is_refused_at_run_time_naming_theta() -> None:
     assert np.all(np.isfinite(P)) and np.linalg.eigvalsh(P)[0] > 0
 
 
+def test_singular_d_is_an_estimator_error_not_a_linalg_error() -> None:
+    # P^- = -R / C^2 (a covariance that has run off) makes I + C'R^-1 C P^- exactly 0.
+    C, R = np.array([[2.0]]), np.array([[4.0]])
+    with pytest.raises(EstimatorError, match="D of eq. 7.115 is singular"):
+        hinf_update(np.zeros(1), np.array([[-1.0]]), np.zeros(1), C, R, 0.0, np.eye(1))
+
+
 def test_object_refuses_bad_theta() -> None:
     with pytest.raises(EstimatorError, match="theta=-0.1"):
         HInfinityKF(model=UNI, meas_std=STD, theta=-0.1)
