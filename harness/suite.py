@@ -10,14 +10,18 @@ Baseline file (float64 figures, never .rrd):
           "rmse": {"x": ..., "y": ..., "theta": ...},
           "estimation_rmse": {...},                      # when an estimator runs
           "tolerance": {"rtol": 0.2, "per_state": {"theta": {"atol": 1e-4}}},  # optional
-          "compare": "status"       # optional: hold only the status (a run meant to fail)
+          "compare": "status",      # optional: hold only the status (a run meant to fail)
+          "ceiling": {"x": 3.6e-3}  # optional: an absolute bar on rmse (a paper's table)
         }
       }
     }
 
 A figure regresses when it exceeds baseline * (1 + rtol) + atol; a status that
 differs from the baseline's is a regression too, and so is a scenario with no
-baseline entry. Only `--update` rewrites the file (keeping hand-set tolerances).
+baseline entry. A figure above its hand-set ceiling fails whatever the baseline says: the
+ceiling holds a claim (for example the seed's Table 7.3) that a slow drift of the baseline,
+each step within rtol, must not wear away. Only `--update` rewrites the file (keeping
+hand-set tolerances, compare and ceilings).
 """
 
 from __future__ import annotations
@@ -67,7 +71,7 @@ def run_one(path: str, out_dir: str) -> dict[str, Any]:
 @dataclass(frozen=True)
 class Finding:
     scenario: str
-    kind: str  # "rmse" | "estimation_rmse" | "status" | "missing"
+    kind: str  # "rmse" | "estimation_rmse" | "ceiling" | "status" | "missing"
     key: str
     value: float | str | None
     baseline: float | str | None
@@ -78,6 +82,11 @@ class Finding:
             return f"{self.scenario}: status {self.value} (baseline {self.baseline})"
         if self.kind == "missing":
             return f"{self.scenario}: no baseline entry (run `unimoto suite --update`)"
+        if self.kind == "ceiling":
+            return (
+                f"{self.scenario}: rmse.{self.key} = {_num(self.value)} exceeds "
+                f"its ceiling {_num(self.limit)}"
+            )
         return (
             f"{self.scenario}: {self.kind}.{self.key} = {_num(self.value)} exceeds "
             f"{_num(self.limit)} (baseline {_num(self.baseline)})"
@@ -121,6 +130,10 @@ def compare(results: dict[str, dict[str, Any]], base: dict[str, Any]) -> list[Fi
                 limit = float(ref) * (1.0 + rtol) + atol
                 if value is None or not math.isfinite(value) or value > limit:
                     findings.append(Finding(name, kind, state, value, float(ref), limit))
+        for state, bar in (entry.get("ceiling") or {}).items():
+            value = (m.get("rmse") or {}).get(state)
+            if value is None or not math.isfinite(value) or value > float(bar):
+                findings.append(Finding(name, "ceiling", state, value, None, float(bar)))
     return findings
 
 
@@ -137,7 +150,7 @@ def updated_baseline(results: dict[str, dict[str, Any]], base: dict[str, Any]) -
         for kind in COMPARED:
             if kind in m:
                 entry[kind] = m[kind]
-        for key in ("tolerance", "compare"):
+        for key in ("tolerance", "compare", "ceiling"):
             if key in old.get(name, {}):
                 entry[key] = old[name][key]
         out["scenarios"][name] = entry

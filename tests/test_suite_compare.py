@@ -62,3 +62,18 @@ def test_status_only_entries_ignore_figures() -> None:
         ]
         == "status"
     )
+
+
+def test_ceiling_fails_a_figure_the_baseline_would_pass_and_survives_update() -> None:
+    base = {"scenarios": {"c": {"status": "ok", "rmse": {"x": 4.5e-3}, "ceiling": {"x": 4.8e-3}}}}
+    assert compare({"c": {"status": "ok", "rmse": {"x": 4.79e-3}}}, base) == []
+    # 4.9e-3 is within the 10 % tolerance of the baseline, but above the ceiling.
+    over = compare({"c": {"status": "ok", "rmse": {"x": 4.9e-3}}}, base)
+    assert [(f.kind, f.key, f.limit) for f in over] == [("ceiling", "x", 4.8e-3)]
+    assert "c: rmse.x = 4.9000e-03 exceeds its ceiling 4.8000e-03" == over[0].line()
+    assert [f.kind for f in compare({"c": {"status": "ok", "rmse": {}}}, base)] == [
+        "rmse",
+        "ceiling",
+    ]
+    new = updated_baseline({"c": {"status": "ok", "rmse": {"x": 1e-3}}}, base)
+    assert new["scenarios"]["c"]["ceiling"] == {"x": 4.8e-3}
