@@ -79,7 +79,15 @@ def build_plant(scn: Scenario) -> Plant:
                 )
             return _PLANT_CACHE[key]
         case ("motorcycle", "mujoco"):
-            key = ("motorcycle", pc.timestep, pc.mass_scale, pc.trail, pc.head_angle)
+            key = (
+                "motorcycle",
+                pc.timestep,
+                pc.mass_scale,
+                pc.trail,
+                pc.head_angle,
+                pc.payload_kg,
+                tuple(pc.payload_pos),
+            )
             if key not in _PLANT_CACHE:
                 from harness.plants_motorcycle import MujocoMotorcyclePlant
 
@@ -88,6 +96,8 @@ def build_plant(scn: Scenario) -> Plant:
                     mass_scale=pc.mass_scale,
                     trail=pc.trail,
                     head_angle=pc.head_angle,
+                    payload_kg=pc.payload_kg,
+                    payload_pos=(pc.payload_pos[0], pc.payload_pos[1], pc.payload_pos[2]),
                 )
             return _PLANT_CACHE[key]
     raise AssertionError(f"unhandled plant {scn.vehicle}/{pc.kind}")

@@ -106,6 +106,29 @@ def build_spec(
     return spec
 
 
+PAYLOAD_SIDE = 0.3  # [m] the payload is a solid cube of this side
+
+
+def add_payload(spec: mujoco.MjSpec, mass: float, pos: tuple[float, float, float]) -> None:
+    """A body "payload" welded to the rear frame at `pos` (frame coordinates [m]: x forward
+    from the rear axle, y left, z up from the axle): a solid cube of `mass` [kg] and side
+    PAYLOAD_SIDE, whose geom may touch nothing but the ground (a failure, as for the frame)."""
+    body = spec.body("rear_frame").add_body(name="payload", pos=list(pos))
+    body.explicitinertial = True
+    body.mass = mass
+    body.ipos = [0.0, 0.0, 0.0]
+    body.inertia = [mass * PAYLOAD_SIDE**2 / 6.0] * 3
+    half = PAYLOAD_SIDE / 2.0
+    body.add_geom(
+        name="payload",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[half, half, half],
+        contype=2,
+        conaffinity=0,
+        rgba=[0.85, 0.55, 0.2, 1.0],
+    )
+
+
 # ----------------------------------------------------------------------------- the plant
 
 
@@ -127,7 +150,12 @@ class MujocoMotorcyclePlant:
         the contact, g (h - a) sin(phi) = sigma v^2 (a + (h - a) cos(phi)), is the point-mass
         balance with a factor 1 + a / ((h - a) cos(phi)) on the centripetal term, taken at
         cos(phi) = 1 here.
-      mjmodel / mjdata: the compiled MuJoCo model (masses scaled) and its data.
+      true_params: p, b, h, g measured on the vehicle as built, payload included (the
+        controller never sees them).
+      mjmodel / mjdata: the compiled MuJoCo model (masses scaled, payload on) and its data.
+
+    payload_kg > 0 welds a cube of that mass to the frame at payload_pos (`add_payload`):
+    it raises and moves the centre of mass, which a uniform mass_scale never does.
     """
 
     def __init__(
@@ -137,16 +165,22 @@ class MujocoMotorcyclePlant:
         mass_scale: float = 1.0,
         trail: float = 0.0,  # [m]
         head_angle: float = 0.0,  # [rad] steering-axis tilt from vertical
+        payload_kg: float = 0.0,
+        payload_pos: tuple[float, float, float] = (0.35, 0.0, 0.6),  # [m], frame coordinates
         xml_path: str | Path | None = None,
     ) -> None:
         if timestep <= 0.0 or mass_scale <= 0.0:
             raise ValueError("timestep and mass_scale must be positive")
+        if payload_kg < 0.0:
+            raise ValueError("payload_kg must not be negative")
         spec = build_spec(
             Path(xml_path) if xml_path else DEFAULT_XML,
             timestep=timestep,
             trail=trail,
             head_angle=head_angle,
         )
+        if payload_kg > 0.0:
+            add_payload(spec, payload_kg, payload_pos)
         self.mjmodel = spec.compile()
         self.mjdata = mujoco.MjData(self.mjmodel)
         m = self.mjmodel
@@ -187,6 +221,12 @@ class MujocoMotorcyclePlant:
         self._v_sp = 0.0  # rear contact speed set-point [m/s]
         self._delta_sp = 0.0  # steering angle set-point [rad]
         self._touch: str | None = None
+        # The nominal model is measured without the payload: its mass is zero until then.
+        payload = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "payload"))
+        if payload >= 0:
+            load = (float(m.body_mass[payload]), m.body_inertia[payload].copy())
+            m.body_mass[payload], m.body_inertia[payload] = 0.0, 0.0
+            mujoco.mj_setConst(m, self.mjdata)
         self.params = MotorcycleParams()  # placeholder until measured (reset reads p)
         self.params = self._measure_params()
         self.model = motorcycle_model(self.params)
@@ -198,6 +238,11 @@ class MujocoMotorcyclePlant:
             m.body_mass[1:] *= mass_scale
             m.body_inertia[1:] *= mass_scale
             mujoco.mj_setConst(m, self.mjdata)
+        if payload >= 0:
+            m.body_mass[payload], m.body_inertia[payload] = load
+            mujoco.mj_setConst(m, self.mjdata)
+        # The vehicle as built (payload and mass scale included): what the model does not know.
+        self.true_params = self._measure_params()
         self._sink = self._measure_sink()
         self.body_names: tuple[str, ...] = body_names(m)
         self.geoms: list[GeomVisual] = visual_geoms(m)

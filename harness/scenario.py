@@ -57,6 +57,12 @@ class PlantConfig(_Strict):
     """Motorcycle only: mechanical trail of the front fork [m]."""
     head_angle: Num = Field(0.0, ge=0.0, le=0.6)
     """Motorcycle only: steering axis tilt from vertical [rad]."""
+    payload_kg: Num = Field(0.0, ge=0.0, le=200.0)
+    """Motorcycle only: a load [kg] welded to the frame at payload_pos, unknown to the
+    controller (it moves the centre of mass up and back; mass_scale does not)."""
+    payload_pos: tuple[Num, Num, Num] = (0.35, 0.0, 0.6)
+    """Motorcycle only: the load's centre [m] in the frame: x forward from the rear axle,
+    y left, z up from the axle (the default: above the seat, 0.9 m above the ground)."""
 
 
 class ReferenceConfig(_Strict):
@@ -222,6 +228,19 @@ class Scenario(_Strict):
                 "controller.model_terms extends the motorcycle model for the MuJoCo plant "
                 "(its kappa comes from the MJCF); use vehicle motorcycle, plant.kind mujoco"
             )
+        pc, default = self.plant, PlantConfig()
+        if pc.kind == "model" and pc.mass_scale != 1.0:
+            raise ValueError(
+                "plant.mass_scale changes the MuJoCo vehicle; the model plant has no mass "
+                "(use plant.kind mujoco)"
+            )
+        for key in ("trail", "head_angle", "payload_kg", "payload_pos"):
+            changed = getattr(pc, key) != getattr(default, key)
+            if changed and (self.vehicle != "motorcycle" or pc.kind != "mujoco"):
+                raise ValueError(
+                    f"plant.{key} belongs to the MuJoCo motorcycle "
+                    "(vehicle motorcycle, plant.kind mujoco)"
+                )
         if self.estimator.kind == "dkf" and self.vehicle != "unicycle":
             raise ValueError("estimator.kind dkf is defined for the unicycle only")
         steps = self.duration * self.controller.rate_hz

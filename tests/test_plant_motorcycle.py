@@ -143,6 +143,21 @@ def test_speed_servo_tracks_v_dot(plant: MujocoMotorcyclePlant) -> None:
     np.testing.assert_allclose(x[:, 5], 5.0 + 0.5 * t, atol=0.01)
 
 
+def test_payload_moves_the_true_centre_of_mass_and_not_the_nominal_model(
+    plant: MujocoMotorcyclePlant,
+) -> None:
+    loaded = MujocoMotorcyclePlant(payload_kg=50.0, payload_pos=(0.35, 0.0, 0.6))
+    assert loaded.params == plant.params  # the controller's model: measured unloaded
+    assert loaded.gyro_kappa == plant.gyro_kappa
+    assert float(np.sum(loaded.mjmodel.body_mass)) == pytest.approx(250.0)
+    p, q = plant.params, loaded.true_params
+    # The composite centre of mass of 200 kg at (b, h) and 50 kg at (0.35, 0.3 + 0.6).
+    assert q.h == pytest.approx((200 * p.h + 50 * 0.9) / 250, abs=1e-9)
+    assert q.b == pytest.approx((200 * p.b + 50 * 0.35) / 250, abs=1e-9)
+    assert q.p == pytest.approx(p.p)
+    assert "payload" in loaded.body_names and "payload" not in plant.body_names
+
+
 def test_steering_servo_tracks_delta_dot(plant: MujocoMotorcyclePlant) -> None:
     # A steering ramp at 0.1 rad/s for 0.3 s on an upright bike: delta follows the integral.
     t, x = _run(plant, [0, 0, 0, 0, 0, 3.0, 0], [0, 0.1], 0.3)

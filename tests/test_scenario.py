@@ -55,6 +55,11 @@ def test_defaults_and_name_from_stem(tmp_path: Path) -> None:
         (GOOD + "estimator: {kind: ekf, measure: [psi], noise_std: [0.1]}\n", "estimator.measure"),
         (GOOD.replace("rho: 10", "rho: 10, model_terms: [gyroscopic]"), "model_terms extends"),
         (GOOD.replace("rho: 10", "rho: 10, model_terms: [drag]"), "controller.model_terms.0"),
+        (GOOD + "plant: {payload_kg: 20}\n", "plant.payload_kg belongs to the MuJoCo motorcycle"),
+        (GOOD + "plant: {trail: 0.05}\n", "plant.trail belongs to the MuJoCo motorcycle"),
+        (GOOD + "plant: {kind: model, mass_scale: 1.3}\n", "the model plant has no mass"),
+        (GOOD + "plant: {payload_kg: -1}\n", "plant.payload_kg: Input should be greater"),
+        (GOOD + "plant: {payload_pos: [0, 0]}\n", "plant.payload_pos"),
     ],
 )
 def test_bad_scenarios_name_file_and_field(tmp_path: Path, text: str, field: str) -> None:
