@@ -3,7 +3,7 @@
 Entity layout (timeline ``sim_time``, a duration in seconds):
 
   /world                            3D scene, z up (static ViewCoordinates)
-  /world/ground                     ground plane (Mesh3D quad under the paths)
+  /world/ground                     ground quad under the paths, when the plant has no floor geom
   /world/static/<geom>              world geoms (GeomVisual.body == -1)
   /world/bodies/<body>              body pose over time (Transform3D column)
   /world/bodies/<body>/<geom>       static geom: its local pose (Transform3D) and shape
@@ -37,8 +37,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from harness.atomic import write_atomic
-from harness.result import GeomVisual, RunArrays, tracking_errors
-from models.base import FloatArray
+from harness.result import GeomVisual, RunArrays, angle_indices, tracking_errors
+from models.base import FloatArray, wrap_angle
 
 TIMELINE = "sim_time"
 
@@ -47,7 +47,8 @@ RED = (220, 40, 40, 255)
 BLUE = (40, 80, 220, 255)
 GREEN = (30, 170, 60, 255)
 GREY = (150, 150, 150, 255)
-BLACK = (20, 20, 20, 255)
+# The current position in the x-y view: bright on the viewer's dark background.
+MARKER = (255, 200, 40, 255)
 
 # States that are angles in the models (unicycle theta; motorcycle psi, phi, delta).
 HEADING_NAMES = ("theta", "psi")
@@ -85,11 +86,12 @@ def quat_wxyz_to_xyzw(q: FloatArray) -> FloatArray:
     return np.concatenate([q[..., 1:4], q[..., 0:1]], axis=-1)
 
 
-def _shape(g: GeomVisual, *, extent: float) -> Any:
+def _shape(g: GeomVisual, *, bounds: tuple[float, float, float, float]) -> Any:
     """The Rerun archetype of one MuJoCo geom, centred on the geom frame (MuJoCo's conventions).
 
     MuJoCo sizes: sphere (r), capsule / cylinder (r, half-length along z), ellipsoid and box
-    (half-sizes), plane (half-sizes x, y; 0 = infinite, drawn `extent` wide).
+    (half-sizes), plane (half-sizes x, y; 0 = infinite: drawn over `bounds`, the paths'
+    (xmin, xmax, ymin, ymax), taking the plane's frame as the world's, as for a floor).
     """
     size = np.asarray(g.size, dtype=np.float64)
     rgba = np.asarray(g.rgba, dtype=np.float32)
@@ -125,18 +127,26 @@ def _shape(g: GeomVisual, *, extent: float) -> Any:
                 albedo_factor=rgba,
             )
         case "plane":
-            return _quad(
-                float(size[0]) if size[0] > 0 else extent,
-                float(size[1]) if size[1] > 0 else extent,
-                rgba,
-            )
+            if size[0] > 0 and size[1] > 0:
+                return _quad(float(size[0]), float(size[1]), rgba)
+            xmin, xmax, ymin, ymax = bounds
+            centre = ((xmin + xmax) / 2 - float(g.pos[0]), (ymin + ymax) / 2 - float(g.pos[1]))
+            return _quad((xmax - xmin) / 2, (ymax - ymin) / 2, rgba, centre=centre)
         case _:
             raise ValueError(f"geom {g.name!r}: unknown geom kind {g.kind!r}")
 
 
-def _quad(hx: float, hy: float, rgba: Sequence[float] | np.ndarray, z: float = 0.0) -> rr.Mesh3D:
-    """A flat rectangle of half-sizes (hx, hy) [m] in the z = const plane, two triangles."""
-    v = np.array([[-hx, -hy, z], [hx, -hy, z], [hx, hy, z], [-hx, hy, z]], dtype=np.float32)
+def _quad(
+    hx: float,
+    hy: float,
+    rgba: Sequence[float] | np.ndarray,
+    *,
+    centre: tuple[float, float] = (0.0, 0.0),
+) -> rr.Mesh3D:
+    """A flat rectangle of half-sizes (hx, hy) [m] around `centre` in z = 0, two triangles."""
+    cx, cy = centre
+    corners = [[cx - hx, cy - hy], [cx + hx, cy - hy], [cx + hx, cy + hy], [cx - hx, cy + hy]]
+    v = np.column_stack([np.asarray(corners), np.zeros(4)]).astype(np.float32)
     f = np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)
     n = np.tile(np.array([0.0, 0.0, 1.0], dtype=np.float32), (4, 1))
     return rr.Mesh3D(
@@ -177,7 +187,13 @@ def _send_scalars(
     ok = np.isfinite(v)
     if not ok.any():
         return
-    rec.log(path, rr.SeriesLines(colors=[color], names=[name]), static=True)
+    # Min-max aggregation: a zoomed-out plot keeps the true peaks (the default averages
+    # the samples under a pixel and halves short spikes such as rho's at a start-up).
+    rec.log(
+        path,
+        rr.SeriesLines(colors=[color], names=[name], aggregation_policy="minmax"),
+        static=True,
+    )
     rec.send_columns(path, indexes=[_times(t[ok])], columns=rr.Scalars.columns(scalars=v[ok]))
 
 
@@ -189,34 +205,41 @@ def _send_points2d(
     *,
     color: Sequence[int],
     radius: float,
+    order: float,
 ) -> None:
     """One Points2D column (one point per time), rows that float32 holds only (a diverged
-    estimate can run past it); style logged statically."""
+    estimate can run past it); style and draw order (higher on top) logged statically."""
     ok = np.all(np.abs(xy) < np.finfo(np.float32).max, axis=1)  # also drops NaN and inf
     if not ok.any():
         return
     # Negative radii are UI points: the same size on screen at any zoom.
-    rec.log(path, rr.Points2D.from_fields(colors=[color], radii=[-radius]), static=True)
+    rec.log(
+        path,
+        rr.Points2D.from_fields(colors=[color], radii=[-radius], draw_order=order),
+        static=True,
+    )
     rec.send_columns(path, indexes=[_times(t[ok])], columns=rr.Points2D.columns(positions=xy[ok]))
 
 
 def _log_scene(rec: rr.RecordingStream, arrays: RunArrays) -> None:
     """Static geometry, the ground, body poses over time (or a vehicle marker), the 3D reference."""
     rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    xmin, xmax, ymin, ymax = _path_bounds(arrays)
-    extent = max(xmax - xmin, ymax - ymin)
-    rec.log(
-        "/world/ground",
-        rr.Transform3D(translation=[(xmin + xmax) / 2, (ymin + ymax) / 2, -0.001]),
-        static=True,
-    )
-    rec.log(
-        "/world/ground",
-        _quad((xmax - xmin) / 2, (ymax - ymin) / 2, _GROUND_RGBA),
-        static=True,
-    )
+    bounds = _path_bounds(arrays)
+    if not any(g.kind == "plane" for g in arrays.geoms):  # the model plant has no floor
+        xmin, xmax, ymin, ymax = bounds
+        rec.log("/world/ground", rr.Transform3D(translation=[0.0, 0.0, -0.001]), static=True)
+        rec.log(
+            "/world/ground",
+            _quad(
+                (xmax - xmin) / 2,
+                (ymax - ymin) / 2,
+                _GROUND_RGBA,
+                centre=((xmin + xmax) / 2, (ymin + ymax) / 2),
+            ),
+            static=True,
+        )
 
-    bodies = _unique([entity_name(b, f"body{i}") for i, b in enumerate(arrays.body_names)])
+    bodies = _body_entities(arrays)
     paths = _unique(
         [
             ("/world/static" if g.body < 0 else f"/world/bodies/{bodies[g.body]}")
@@ -233,7 +256,7 @@ def _log_scene(rec: rr.RecordingStream, arrays: RunArrays) -> None:
             ),
             static=True,
         )
-        rec.log(path, _shape(g, extent=extent), static=True)
+        rec.log(path, _shape(g, bounds=bounds), static=True)
 
     t = arrays.t
     if arrays.body_pos is not None and arrays.body_quat is not None:
@@ -260,6 +283,11 @@ def _log_scene(rec: rr.RecordingStream, arrays: RunArrays) -> None:
             rr.LineStrips3D([strip], colors=[RED], radii=[-1.5]),
             static=True,
         )
+
+
+def _body_entities(arrays: RunArrays) -> list[str]:
+    """Entity names of the plant's bodies, as under /world/bodies (unique, Rerun-safe)."""
+    return _unique([entity_name(b, f"body{i}") for i, b in enumerate(arrays.body_names)])
 
 
 def _log_vehicle_marker(rec: rr.RecordingStream, arrays: RunArrays) -> None:
@@ -292,11 +320,17 @@ def _log_top(rec: rr.RecordingStream, arrays: RunArrays) -> None:
     # A 2D view has y pointing down; flip it once here so the data keep their own (x, y).
     rec.log("/top/xy", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
     t = arrays.t
-    _send_points2d(rec, "/top/xy/reference", t, arrays.x_ref[:, :2], color=RED, radius=1.5)
-    _send_points2d(rec, "/top/xy/true", t, arrays.x[:, :2], color=BLUE, radius=1.5)
+    # Millimetres apart at any useful zoom: the reference is drawn widest and first, so that
+    # it shows as a red rim around the true path, and the estimate thinnest, on top.
+    _send_points2d(
+        rec, "/top/xy/reference", t, arrays.x_ref[:, :2], color=RED, radius=3.0, order=1.0
+    )
+    _send_points2d(rec, "/top/xy/true", t, arrays.x[:, :2], color=BLUE, radius=1.75, order=2.0)
     if arrays.x_hat is not None:
-        _send_points2d(rec, "/top/xy/estimate", t, arrays.x_hat[:, :2], color=GREEN, radius=1.5)
-    _send_points2d(rec, "/top/xy/vehicle", t, arrays.x[:, :2], color=BLACK, radius=6.0)
+        _send_points2d(
+            rec, "/top/xy/estimate", t, arrays.x_hat[:, :2], color=GREEN, radius=1.0, order=3.0
+        )
+    _send_points2d(rec, "/top/xy/vehicle", t, arrays.x[:, :2], color=MARKER, radius=6.0, order=4.0)
 
 
 def _log_series(
@@ -304,15 +338,28 @@ def _log_series(
 ) -> None:
     """States, errors, inputs, velocities and Riccati figures as Scalars columns."""
     t = arrays.t
+    angles = set(angle_indices(arrays, angle_states))
     for i, name in enumerate(arrays.state_names):
         base = f"/states/{name}"
-        _send_scalars(rec, f"{base}/true", t, arrays.x[:, i], color=BLUE, name=f"{name} true")
-        _send_scalars(
-            rec, f"{base}/reference", t, arrays.x_ref[:, i], color=RED, name=f"{name} reference"
-        )
+        ref = arrays.x_ref[:, i]
+
+        def shown(v: FloatArray, i: int = i, ref: FloatArray = ref) -> FloatArray:
+            # An angle is drawn on the reference's branch, ref + wrap(v - ref): a plant or
+            # filter that wraps psi to (-pi, pi] does not jump by 2 pi against a reference
+            # that keeps turning.
+            return ref + wrap_angle(v - ref) if i in angles else v
+
+        true = shown(arrays.x[:, i])
+        _send_scalars(rec, f"{base}/true", t, true, color=BLUE, name=f"{name} true")
+        _send_scalars(rec, f"{base}/reference", t, ref, color=RED, name=f"{name} reference")
         if arrays.x_hat is not None:
             _send_scalars(
-                rec, f"{base}/estimate", t, arrays.x_hat[:, i], color=GREEN, name=f"{name} estimate"
+                rec,
+                f"{base}/estimate",
+                t,
+                shown(arrays.x_hat[:, i]),
+                color=GREEN,
+                name=f"{name} estimate",
             )
     e = tracking_errors(arrays, angle_states=angle_states)
     for i, name in enumerate(arrays.state_names):
@@ -368,10 +415,21 @@ def build_blueprint(arrays: RunArrays) -> rrb.Blueprint:
         visual_bounds=rrb.VisualBounds2D(x_range=[xmin, xmax], y_range=[-ymax, -ymin]),
         overrides={"/top/xy/vehicle": rrb.VisibleTimeRanges(now)},
     )
-    scene = rrb.Spatial3DView(origin="/world", name="3D", line_grid=rrb.LineGrid3D(visible=True))
+    scene = rrb.Spatial3DView(
+        origin="/world",
+        name="3D",
+        line_grid=rrb.LineGrid3D(visible=True),
+        eye_controls=_eye(arrays),
+    )
 
     def panel(name: str, origins: Sequence[str]) -> rrb.Container:
-        views = [rrb.TimeSeriesView(origin=o, name=o.rsplit("/", 1)[-1]) for o in origins]
+        # Legends top right: the start-up transient, at the left, stays in sight.
+        views = [
+            rrb.TimeSeriesView(
+                origin=o, name=o.rsplit("/", 1)[-1], plot_legend=rrb.PlotLegend(corner="righttop")
+            )
+            for o in origins
+        ]
         return rrb.Vertical(*views, name=name)
 
     tabs = [
@@ -392,6 +450,40 @@ def build_blueprint(arrays: RunArrays) -> rrb.Blueprint:
             rrb.Tabs(*tabs),
             column_shares=[1, 1],
         ),
+        # Opened at the end of the run (the whole path drawn), not playing from t = 0;
+        # the side panels and the streams list folded away to give the views the room.
+        rrb.TimePanel(state="collapsed", play_state="following"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
+
+
+def _eye(arrays: RunArrays) -> rrb.EyeControls3D | None:
+    """The 3D camera: behind, to the right of and above the vehicle where the run ends,
+    looking at it and following it over time. None when there is no finite position."""
+    x = arrays.x
+    ok = np.all(np.isfinite(x[:, :2]), axis=1)
+    if not ok.any():
+        return None
+    k = int(np.flatnonzero(ok)[-1])
+    heading = next(
+        (arrays.state_names.index(n) for n in HEADING_NAMES if n in arrays.state_names), None
+    )
+    h = float(x[k, heading]) if heading is not None and np.isfinite(x[k, heading]) else 0.0
+    size = 0.5  # [m] the model plant's marker box
+    entity = "/world/vehicle"
+    if arrays.body_pos is not None and len(arrays.body_names):
+        entity = f"/world/bodies/{_body_entities(arrays)[0]}"
+        spread = np.linalg.norm(arrays.body_pos[k] - arrays.body_pos[k, 0], axis=1)
+        if np.all(np.isfinite(spread)):
+            size = max(size, float(spread.max()) + 0.3)
+    back = -np.array([np.cos(h), np.sin(h)])
+    right = np.array([np.sin(h), -np.cos(h)])
+    eye = x[k, :2] + size * (3.0 * back + 2.0 * right)
+    return rrb.EyeControls3D(
+        position=[float(eye[0]), float(eye[1]), 2.0 * size],
+        look_target=[float(x[k, 0]), float(x[k, 1]), 0.3 * size],
+        tracking_entity=entity,
     )
 
 

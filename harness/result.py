@@ -184,18 +184,20 @@ def load_arrays(path: str | Path) -> RunArrays:
 ANGLE_NAMES = frozenset({"theta", "psi", "phi", "delta"})
 
 
-def tracking_errors(arrays: RunArrays, *, angle_states: Sequence[int] | None = None) -> FloatArray:
-    """x - x_ref (N x n) with the angle states wrapped to [-pi, pi).
-
-    angle_states: indices of the angle states; None takes `arrays.angle_states`, or,
-    when that is empty (arrays from elsewhere), the states named in ANGLE_NAMES.
-    """
-    e = np.asarray(arrays.x - arrays.x_ref, dtype=np.float64)
+def angle_indices(arrays: RunArrays, angle_states: Sequence[int] | None = None) -> list[int]:
+    """Indices of the angle states: `angle_states` if given, else `arrays.angle_states`, or,
+    when that is empty (arrays from elsewhere), the states named in ANGLE_NAMES."""
     if angle_states is None:
         angle_states = arrays.angle_states or tuple(
             i for i, n in enumerate(arrays.state_names) if n in ANGLE_NAMES
         )
-    idx = list(angle_states)
+    return list(angle_states)
+
+
+def tracking_errors(arrays: RunArrays, *, angle_states: Sequence[int] | None = None) -> FloatArray:
+    """x - x_ref (N x n) with the angle states (`angle_indices`) wrapped to [-pi, pi)."""
+    e = np.asarray(arrays.x - arrays.x_ref, dtype=np.float64)
+    idx = angle_indices(arrays, angle_states)
     if idx:
         e[:, idx] = wrap_angle(e[:, idx])
     return e

@@ -303,7 +303,8 @@ def run(
         "status": status,
         "message": message,
         "sim_time_s": float(arrays.t[-1]) if len(arrays.t) else 0.0,
-        "wall_time_s": None,
+        # Until the recording: the copy in the .rrd has this; the JSON the whole run's.
+        "wall_time_s": time.perf_counter() - wall0,
         **m,
         "riccati": metrics_mod.riccati_metrics(arrays),
         **{k: v for k, v in extra.items() if k not in ("loop_wall_s", "stage_s")},

@@ -12,6 +12,7 @@ import pytest
 from harness.record_read import read_column, read_text, summarize
 from harness.run import run
 from harness.scenario import load
+from models.base import wrap_angle
 from tests.helpers import cli, rrd_verify
 
 BASE = """\
@@ -39,7 +40,10 @@ def test_recording_of_a_mujoco_run_holds_the_run(tmp_path: Path) -> None:
     assert np.allclose(t, a.t, rtol=0, atol=1e-9)  # sim_time is stored in ns
     assert np.array_equal(xy.reshape(-1, 2), a.x[:, :2].astype(np.float32))
     _, est = read_column(out.rrd_path, "/states/theta/estimate", "Scalars:scalars")
-    assert np.array_equal(est.ravel(), a.x_hat[:, 2])  # type: ignore[index]
+    # Angles are drawn on the reference's branch (same value to rounding, or 2 pi away).
+    assert a.x_hat is not None
+    np.testing.assert_allclose(wrap_angle(est.ravel() - a.x_hat[:, 2]), 0.0, atol=1e-12)
+    assert np.max(np.abs(est.ravel() - a.x_ref[:, 2])) < 0.5
     s = summarize(out.rrd_path)
     assert s.has_blueprint
     for entity in (

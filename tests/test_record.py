@@ -174,7 +174,13 @@ def test_true_path_reads_back_at_float32(rrd: Path, arrays: RunArrays) -> None:
 def test_scalars_read_back_at_float64(rrd: Path, arrays: RunArrays) -> None:
     _, th = read_column(rrd, "/states/theta/true", "Scalars:scalars")
     assert th.dtype == np.float64
-    np.testing.assert_array_equal(th, arrays.x[:, 2])
+    # Drawn on the reference's branch: the true heading's 2 pi jump is gone from the plot,
+    # and elsewhere the value is the state's own to rounding.
+    x, ref = arrays.x[:, 2], arrays.x_ref[:, 2]
+    np.testing.assert_array_equal(th, ref + wrap_angle(x - ref))
+    turns = (th - x) / (2 * np.pi)
+    np.testing.assert_allclose(turns, np.round(turns), atol=1e-12)
+    assert np.any(np.round(turns) != 0) and np.max(np.abs(th - ref)) < 0.1
     _, e = read_column(rrd, "/errors/theta", "Scalars:scalars")
     np.testing.assert_array_equal(e, wrap_angle(arrays.x[:, 2] - arrays.x_ref[:, 2]))
     assert np.max(np.abs(e)) < 0.1  # the 2 pi jump of the true heading is wrapped away
@@ -253,12 +259,12 @@ def test_layout_docs_and_blueprint(rrd: Path, arrays: RunArrays) -> None:
         "/world/bodies/wheel_1/hub",
         "/world/bodies/wheel_1/axle",
         "/world/bodies/chassis/geom6",
-        "/world/ground",
         "/docs/scenario",
         "/docs/metrics",
         "/world/paths/reference",
     }
     assert geoms <= s.static
+    assert "/world/ground" not in s.static  # the plant's floor is the ground
     assert s.time_range is not None
     np.testing.assert_allclose(s.time_range, (0.0, arrays.t[-1]), atol=1e-9)
     assert read_text(rrd, "/docs/scenario") == SCENARIO
@@ -279,6 +285,7 @@ def test_without_estimate_or_bodies(tmp_path: Path) -> None:
     s = summarize(path)
     assert not any(e.endswith("/estimate") for e in s.rows)
     assert not any(e.startswith("/world/bodies") for e in s.rows)
+    assert "/world/ground" in s.static  # a plant without a floor gets one
     _, q = read_column(path, "/world/vehicle", "Transform3D:quaternion")
     # The marker turns by the heading: (0, 0, sin(theta/2), cos(theta/2)).
     np.testing.assert_allclose(q[:, 2], np.sin(a.x[:, 2] / 2), atol=1e-7)
