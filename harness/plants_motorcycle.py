@@ -221,6 +221,7 @@ class MujocoMotorcyclePlant:
         self._v_sp = 0.0  # rear contact speed set-point [m/s]
         self._delta_sp = 0.0  # steering angle set-point [rad]
         self._touch: str | None = None
+        self._kinematics: tuple[FloatArray, FloatArray, FloatArray] | None = None
         # The nominal model is measured without the payload: its mass is zero until then.
         payload = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "payload"))
         if payload >= 0:
@@ -351,6 +352,7 @@ class MujocoMotorcyclePlant:
         self._touch = None
         self._pitch0 = theta
         mujoco.mj_forward(m, d)
+        self._kinematics = None
 
     def _tyre_bottom(self, geom: int) -> float:
         """Height [m] of the lowest point of an ellipsoid tyre (after mj_kinematics)."""
@@ -462,17 +464,26 @@ class MujocoMotorcyclePlant:
                 self._touch = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
         # mj_step leaves xpos / xmat at the start of its last step: bring them to qpos.
         mujoco.mj_kinematics(m, d)
+        self._kinematics = None
 
     def _frame_kinematics(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Rear contact (3,), the velocity (3,) of the frame point there, and R (3 x 3)."""
+        """Rear contact (3,), the velocity (3,) of the frame point there, and R (3 x 3).
+
+        Computed once per state of the simulation (state() and planar_velocity() both ask;
+        reset() and advance() clear the cache)."""
+        if self._kinematics is not None:
+            return self._kinematics
         d = self.mjdata
         R = d.xmat[self._frame].reshape(3, 3)
         centre = d.xpos[self._frame]
         contact = ground_contact(d.xpos[self._rear], d.xmat[self._rear].reshape(3, 3)[:, 1])
         dr = self._dof_root
-        omega = R @ d.qvel[dr + 3 : dr + 6]  # world angular velocity [rad/s]
-        vel = d.qvel[dr : dr + 3] + np.cross(omega, contact - centre)
-        return contact, np.asarray(vel), R
+        wx, wy, wz = R @ d.qvel[dr + 3 : dr + 6]  # world angular velocity [rad/s]
+        rx, ry, rz = contact - centre
+        # v + omega x r, written out: np.cross costs ~50 us a call on 3-vectors.
+        spin = np.array([wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx])
+        self._kinematics = (contact, d.qvel[dr : dr + 3] + spin, R.copy())
+        return self._kinematics
 
     def state(self) -> FloatArray:
         """Paper state (7,): rear contact x, y, heading, roll, roll rate, speed, steering."""
