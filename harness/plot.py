@@ -15,7 +15,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from harness.result import RunArrays, tracking_errors
+from harness.result import RunArrays, on_reference_branch, tracking_errors
 
 DPI = 100
 PATH_SIZE_IN = (6.0, 6.0)  # [in] width, height of the x-y figure
@@ -24,8 +24,6 @@ ROW_HEIGHT_IN = 1.8  # [in] height per subplot row of the time-series figures
 MIN_HEIGHT_IN = 3.0
 
 REF, TRUE, EST = "red", "blue", "green"
-
-# States that are angles in the models (unicycle theta; motorcycle psi, phi, delta).
 
 KINDS = ("path", "states", "errors", "inputs")
 
@@ -93,11 +91,13 @@ def states_figure(arrays: RunArrays, *, title: str = "") -> Figure:
     """Each state against its setpoint (red) and estimate (green dashed); Figs. 7.2b, 7.32."""
     fig = _figure("states", arrays)
     t, n = arrays.t, len(arrays.state_names)
+    true = on_reference_branch(arrays, arrays.x)  # angles without 2 pi jumps
+    est = None if arrays.x_hat is None else on_reference_branch(arrays, arrays.x_hat)
     for i, (ax, name) in enumerate(zip(_stack(fig, n), arrays.state_names, strict=True)):
         ax.plot(t, arrays.x_ref[:, i], color=REF, lw=1.5, label="reference")
-        ax.plot(t, arrays.x[:, i], color=TRUE, lw=1.0, label="true")
-        if arrays.x_hat is not None:
-            ax.plot(t, arrays.x_hat[:, i], color=EST, lw=1.0, ls="--", label="estimate")
+        ax.plot(t, true[:, i], color=TRUE, lw=1.0, label="true")
+        if est is not None:
+            ax.plot(t, est[:, i], color=EST, lw=1.0, ls="--", label="estimate")
         ax.set_ylabel(name)
     fig.axes[0].legend(loc="upper right", fontsize="small", ncol=3)
     if title:

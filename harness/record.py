@@ -37,8 +37,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from harness.atomic import write_atomic
-from harness.result import GeomVisual, RunArrays, angle_indices, tracking_errors
-from models.base import FloatArray, wrap_angle
+from harness.result import GeomVisual, RunArrays, on_reference_branch, tracking_errors
+from models.base import FloatArray
 
 TIMELINE = "sim_time"
 
@@ -338,28 +338,19 @@ def _log_series(
 ) -> None:
     """States, errors, inputs, velocities and Riccati figures as Scalars columns."""
     t = arrays.t
-    angles = set(angle_indices(arrays, angle_states))
+    true = on_reference_branch(arrays, arrays.x, angle_states=angle_states)
+    est = None
+    if arrays.x_hat is not None:
+        est = on_reference_branch(arrays, arrays.x_hat, angle_states=angle_states)
     for i, name in enumerate(arrays.state_names):
         base = f"/states/{name}"
-        ref = arrays.x_ref[:, i]
-
-        def shown(v: FloatArray, i: int = i, ref: FloatArray = ref) -> FloatArray:
-            # An angle is drawn on the reference's branch, ref + wrap(v - ref): a plant or
-            # filter that wraps psi to (-pi, pi] does not jump by 2 pi against a reference
-            # that keeps turning.
-            return ref + wrap_angle(v - ref) if i in angles else v
-
-        true = shown(arrays.x[:, i])
-        _send_scalars(rec, f"{base}/true", t, true, color=BLUE, name=f"{name} true")
-        _send_scalars(rec, f"{base}/reference", t, ref, color=RED, name=f"{name} reference")
-        if arrays.x_hat is not None:
+        _send_scalars(rec, f"{base}/true", t, true[:, i], color=BLUE, name=f"{name} true")
+        _send_scalars(
+            rec, f"{base}/reference", t, arrays.x_ref[:, i], color=RED, name=f"{name} reference"
+        )
+        if est is not None:
             _send_scalars(
-                rec,
-                f"{base}/estimate",
-                t,
-                shown(arrays.x_hat[:, i]),
-                color=GREEN,
-                name=f"{name} estimate",
+                rec, f"{base}/estimate", t, est[:, i], color=GREEN, name=f"{name} estimate"
             )
     e = tracking_errors(arrays, angle_states=angle_states)
     for i, name in enumerate(arrays.state_names):

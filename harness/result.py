@@ -194,6 +194,20 @@ def angle_indices(arrays: RunArrays, angle_states: Sequence[int] | None = None) 
     return list(angle_states)
 
 
+def on_reference_branch(
+    arrays: RunArrays, x: FloatArray, *, angle_states: Sequence[int] | None = None
+) -> FloatArray:
+    """x (N x n) for display: each angle state moved by whole turns onto the reference's
+    branch, x_ref + wrap(x - x_ref), so that a heading that a plant or a filter wraps to
+    [-pi, pi) does not jump by 2 pi against a reference that keeps turning."""
+    out = np.array(x, dtype=np.float64)
+    idx = angle_indices(arrays, angle_states)
+    if idx:
+        ref = arrays.x_ref[:, idx]
+        out[:, idx] = ref + wrap_angle(out[:, idx] - ref)
+    return out
+
+
 def tracking_errors(arrays: RunArrays, *, angle_states: Sequence[int] | None = None) -> FloatArray:
     """x - x_ref (N x n) with the angle states (`angle_indices`) wrapped to [-pi, pi)."""
     e = np.asarray(arrays.x - arrays.x_ref, dtype=np.float64)

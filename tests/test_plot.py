@@ -85,7 +85,11 @@ def test_states_and_errors_hold_the_run() -> None:
     assert len(fig.axes) == 3
     theta = {ln.get_label(): ln.get_ydata() for ln in fig.axes[2].get_lines()}
     np.testing.assert_array_equal(theta["reference"], a.x_ref[:, 2])
-    np.testing.assert_array_equal(theta["true"], a.x[:, 2])
+    # The true heading, drawn on the reference's branch: its 2 pi jump is gone.
+    np.testing.assert_array_equal(
+        theta["true"], a.x_ref[:, 2] + wrap_angle(a.x[:, 2] - a.x_ref[:, 2])
+    )
+    assert np.max(np.abs(np.diff(theta["true"]))) < 0.5 < np.max(np.abs(np.diff(a.x[:, 2])))
     e = errors_figure(a).axes[2].get_lines()[0].get_ydata()
     np.testing.assert_array_equal(e, wrap_angle(a.x[:, 2] - a.x_ref[:, 2]))
     assert np.max(np.abs(e)) < 0.2  # the 2 pi jump in the true heading is wrapped away
