@@ -423,9 +423,20 @@ def build_blueprint(arrays: RunArrays) -> rrb.Blueprint:
         ]
         return rrb.Vertical(*views, name=name)
 
+    # Both models start with the planar pose (x, y, heading); a longer state (the
+    # motorcycle's 7) gets its other states in tabs of their own, so no plot is squeezed
+    # to a sliver.
+    names = arrays.state_names
+    groups = [names[:3], names[3:]] if len(names) > 4 else [names]
     tabs = [
-        panel("states", [f"/states/{n}" for n in arrays.state_names]),
-        panel("errors", [f"/errors/{n}" for n in arrays.state_names]),
+        panel(
+            kind if len(groups) == 1 else f"{kind} {k + 1}/{len(groups)}",
+            [f"/{kind}/{n}" for n in group],
+        )
+        for kind in ("states", "errors")
+        for k, group in enumerate(groups)
+    ]
+    tabs += [
         panel("inputs", [f"/inputs/{n}" for n in arrays.input_names]),
         panel("velocity", ["/velocity/x_dot", "/velocity/y_dot"]),
         panel("riccati", ["/riccati/rho_used", "/riccati/feasible", "/riccati/solve_us"]),
