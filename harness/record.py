@@ -290,11 +290,15 @@ def _body_entities(arrays: RunArrays) -> list[str]:
     return _unique([entity_name(b, f"body{i}") for i, b in enumerate(arrays.body_names)])
 
 
+def _heading_index(arrays: RunArrays) -> int | None:
+    """Index of the heading state (theta or psi), or None."""
+    names = arrays.state_names
+    return next((names.index(n) for n in HEADING_NAMES if n in names), None)
+
+
 def _log_vehicle_marker(rec: rr.RecordingStream, arrays: RunArrays) -> None:
     """A box at (x, y) turned by the heading state, for plants without bodies (the model plant)."""
-    heading = next(
-        (arrays.state_names.index(n) for n in HEADING_NAMES if n in arrays.state_names), None
-    )
+    heading = _heading_index(arrays)
     x = arrays.x
     yaw = x[:, heading] if heading is not None else np.zeros(len(x))
     ok = np.all(np.isfinite(x[:, :2]), axis=1) & np.isfinite(yaw)
@@ -468,9 +472,7 @@ def _eye(arrays: RunArrays) -> rrb.EyeControls3D | None:
     if not ok.any():
         return None
     k = int(np.flatnonzero(ok)[-1])
-    heading = next(
-        (arrays.state_names.index(n) for n in HEADING_NAMES if n in arrays.state_names), None
-    )
+    heading = _heading_index(arrays)
     h = float(x[k, heading]) if heading is not None and np.isfinite(x[k, heading]) else 0.0
     size = 0.5  # [m] the model plant's marker box
     entity = "/world/vehicle"
