@@ -274,6 +274,14 @@ def test_layout_docs_and_blueprint(rrd: Path, arrays: RunArrays) -> None:
     bp = reader.store(store=reader.blueprints()[0]).summary()
     assert bp.count("ViewBlueprint:class_identifier") >= 2 + 3 + 3 + 2 + 2 + 3  # scene, panels
     assert "VisibleTimeRanges:ranges" in bp  # the full-history path view
+    # What the viewer check found missing: a camera on the vehicle, opened at the run's end,
+    # legends out of the start-up's way.
+    for column in (
+        "EyeControls3D:tracking_entity",
+        "TimePanelBlueprint:play_state",
+        "PlotLegend:corner",
+    ):
+        assert column in bp, column
     # Only the final file is left in the directory: no temporary file.
     assert sorted(p.name for p in rrd.parent.iterdir()) == ["run.rrd"]
 
