@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-from models.base import FloatArray, Reference
-from models.belief import Belief
+from unimoto.models.base import FloatArray, Reference
+from unimoto.models.belief import Belief
 
 
 @dataclass(frozen=True)

@@ -25,9 +25,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers.base import StepInfo
-from models.base import FloatArray, Reference
-from models.belief import Belief
+from unimoto.controllers.base import StepInfo
+from unimoto.models.base import FloatArray, Reference
+from unimoto.models.belief import Belief
 
 
 def gains_from_poles(p1: float, p2: float) -> tuple[float, float]:

@@ -22,11 +22,11 @@ from typing import Literal
 
 import numpy as np
 
-from controllers.base import StepInfo
-from controllers.riccati import Method, min_rho, solve_hinf_are
-from models.base import FloatArray, Model, Reference
-from models.belief import Belief
-from models.errors import RiccatiInfeasible
+from unimoto.controllers.base import StepInfo
+from unimoto.controllers.riccati import Method, min_rho, solve_hinf_are
+from unimoto.models.base import FloatArray, Model, Reference
+from unimoto.models.belief import Belief
+from unimoto.models.errors import RiccatiInfeasible
 
 OnInfeasible = Literal["error", "hold", "raise_rho"]
 

@@ -39,8 +39,8 @@ import numpy as np
 import scipy.linalg
 from scipy.linalg import lapack
 
-from models.base import FloatArray
-from models.errors import RiccatiInfeasible
+from unimoto.models.base import FloatArray
+from unimoto.models.errors import RiccatiInfeasible
 
 Method = Literal["fast", "newton", "scipy"]
 

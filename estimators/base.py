@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Protocol
 
-from models.base import FloatArray
-from models.belief import Belief
+from unimoto.models.base import FloatArray
+from unimoto.models.belief import Belief
 
 
 class Estimator(Protocol):

@@ -37,10 +37,10 @@ from collections.abc import Sequence
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from estimators.ekf import check_belief_init, check_idx, check_meas_std, meas_noise
-from models.base import FloatArray, Model, wrap_angle
-from models.belief import Belief
-from models.errors import EstimatorError
+from unimoto.estimators.ekf import check_belief_init, check_idx, check_meas_std, meas_noise
+from unimoto.models.base import FloatArray, Model, wrap_angle
+from unimoto.models.belief import Belief
+from unimoto.models.errors import EstimatorError
 
 DEFAULT_ACCEL_INTENSITY = 0.05  # white-acceleration intensity per axis [m^2/s^3]
 MEASURABLE = ("x", "y")

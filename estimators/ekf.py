@@ -19,9 +19,9 @@ from filterpy.kalman import ExtendedKalmanFilter
 from filterpy.kalman import predict as kf_predict
 from filterpy.kalman import update as kf_update
 
-from models.base import FloatArray, Model, wrap_angle
-from models.belief import Belief
-from models.errors import EstimatorError
+from unimoto.models.base import FloatArray, Model, wrap_angle
+from unimoto.models.belief import Belief
+from unimoto.models.errors import EstimatorError
 
 DEFAULT_PROCESS_VAR = 0.1  # per second: 1e-3 per step at 100 Hz, the seed's sigma^2 (eq. 7.63 text)
 

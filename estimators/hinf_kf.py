@@ -20,7 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from estimators.ekf import (
+from unimoto.estimators.ekf import (
     DEFAULT_PROCESS_VAR,
     angle_mask,
     check_belief_init,
@@ -35,9 +35,9 @@ from estimators.ekf import (
     transition,
     wrap_states,
 )
-from models.base import FloatArray, Model
-from models.belief import Belief
-from models.errors import EstimatorError
+from unimoto.models.base import FloatArray, Model
+from unimoto.models.belief import Belief
+from unimoto.models.errors import EstimatorError
 
 
 def _symmetric(P: FloatArray) -> FloatArray:

@@ -13,8 +13,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from models.base import FloatArray, Model
-from models.errors import EstimatorError
+from unimoto.models.base import FloatArray, Model
+from unimoto.models.errors import EstimatorError
 
 
 def observability_matrix(A: FloatArray, C: FloatArray) -> FloatArray:

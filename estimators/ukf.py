@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from estimators.ekf import (
+from unimoto.estimators.ekf import (
     DEFAULT_PROCESS_VAR,
     angle_mask,
     check_belief_init,
@@ -25,8 +25,8 @@ from estimators.ekf import (
     residual,
     wrap_states,
 )
-from models.base import FloatArray, Model
-from models.belief import Belief
+from unimoto.models.base import FloatArray, Model
+from unimoto.models.belief import Belief
 
 
 def angle_aware_mean(sigmas: FloatArray, Wm: FloatArray, mask: np.ndarray) -> FloatArray:

@@ -11,14 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.base import Controller, StepInfo
-from estimators.base import Estimator
-from harness.plants import ModelPlant, Plant
-from harness.scenario import Scenario
-from harness.sensors import Sensors
-from models.base import FloatArray, Model, Reference
-from models.belief import Belief
-from models.motorcycle import MotorcycleParams
+from unimoto.controllers.base import Controller, StepInfo
+from unimoto.estimators.base import Estimator
+from unimoto.harness.plants.model import ModelPlant, Plant
+from unimoto.harness.scenario import Scenario
+from unimoto.harness.sensors import Sensors
+from unimoto.models.base import FloatArray, Model, Reference
+from unimoto.models.belief import Belief
+from unimoto.models.motorcycle import MotorcycleParams
 
 # Default diagonal of Q per vehicle, in the model's state order.
 DEFAULT_Q = {
@@ -62,17 +62,17 @@ def build_plant(scn: Scenario) -> Plant:
     pc = scn.plant
     match (scn.vehicle, pc.kind):
         case ("unicycle", "model"):
-            from models.unicycle import unicycle_model
+            from unimoto.models.unicycle import unicycle_model
 
             return ModelPlant(unicycle_model(), timestep=pc.timestep)
         case ("motorcycle", "model"):
-            from models.motorcycle import motorcycle_model
+            from unimoto.models.motorcycle import motorcycle_model
 
             return ModelPlant(motorcycle_model(MotorcycleParams()), timestep=pc.timestep)
         case ("unicycle", "mujoco"):
             key: tuple[object, ...] = ("unicycle", pc.timestep, pc.mass_scale)
             if key not in _PLANT_CACHE:
-                from harness.plants_mujoco import MujocoUnicyclePlant
+                from unimoto.harness.plants.unicycle import MujocoUnicyclePlant
 
                 _PLANT_CACHE[key] = MujocoUnicyclePlant(
                     timestep=pc.timestep, mass_scale=pc.mass_scale
@@ -89,7 +89,7 @@ def build_plant(scn: Scenario) -> Plant:
                 tuple(pc.payload_pos),
             )
             if key not in _PLANT_CACHE:
-                from harness.plants_motorcycle import MujocoMotorcyclePlant
+                from unimoto.harness.plants.motorcycle import MujocoMotorcyclePlant
 
                 _PLANT_CACHE[key] = MujocoMotorcyclePlant(
                     timestep=pc.timestep,
@@ -107,10 +107,10 @@ def build_reference(scn: Scenario, model: Model, params: MotorcycleParams | None
     rc = scn.reference
     wps = [list(p) for p in rc.waypoints] if rc.waypoints is not None else None
     if scn.vehicle == "unicycle":
-        from harness.reference import unicycle_reference
+        from unimoto.harness.references.unicycle import unicycle_reference
 
         return unicycle_reference(rc.path, speed=rc.speed, size=rc.size, waypoints=wps)
-    from harness.reference_motorcycle import motorcycle_reference
+    from unimoto.harness.references.motorcycle import motorcycle_reference
 
     return motorcycle_reference(
         rc.path, speed=rc.speed, params=params or MotorcycleParams(), size=rc.size, waypoints=wps
@@ -122,7 +122,7 @@ def build_controller(scn: Scenario, model: Model) -> Controller:
     q = tuple(cc.q) if cc.q is not None else DEFAULT_Q[scn.vehicle]
     match cc.kind:
         case "hinf":
-            from controllers.hinf import HinfController
+            from unimoto.controllers.hinf import HinfController
 
             return HinfController(
                 model=model,
@@ -136,7 +136,7 @@ def build_controller(scn: Scenario, model: Model) -> Controller:
                 feedforward_lead=0.5 / cc.rate_hz,
             )
         case "lqr":
-            from controllers.hinf import LqrController
+            from unimoto.controllers.hinf import LqrController
 
             return LqrController(
                 model=model,
@@ -148,7 +148,7 @@ def build_controller(scn: Scenario, model: Model) -> Controller:
                 feedforward_lead=0.5 / cc.rate_hz,
             )
         case "flatness":
-            from controllers.flatness import FlatnessController
+            from unimoto.controllers.flatness import FlatnessController
 
             return FlatnessController(poles=cc.poles, dt=1.0 / cc.rate_hz, xi_min=cc.xi_min)
         case "none":
@@ -161,8 +161,8 @@ def build_estimator(scn: Scenario, model: Model, sensors: Sensors) -> Estimator 
     meas_std = sensors.noise_std_by_state(model.n)
     # None: each filter's own default (a per-second variance for the model-state
     # filters; an acceleration intensity for the derivative-free filter).
-    from estimators.dkf import DEFAULT_ACCEL_INTENSITY
-    from estimators.ekf import DEFAULT_PROCESS_VAR
+    from unimoto.estimators.dkf import DEFAULT_ACCEL_INTENSITY
+    from unimoto.estimators.ekf import DEFAULT_PROCESS_VAR
 
     pv = DEFAULT_PROCESS_VAR if ec.process_var is None else ec.process_var
     if isinstance(ec.process_var, list) and len(ec.process_var) != model.n and ec.kind != "dkf":
@@ -171,11 +171,11 @@ def build_estimator(scn: Scenario, model: Model, sensors: Sensors) -> Estimator 
         case "none":
             return None
         case "ekf":
-            from estimators.ekf import EKF
+            from unimoto.estimators.ekf import EKF
 
             return EKF(model=model, meas_std=meas_std, process_var=pv)
         case "dkf":
-            from estimators.dkf import DerivativeFreeKF
+            from unimoto.estimators.dkf import DerivativeFreeKF
 
             accel = DEFAULT_ACCEL_INTENSITY if ec.process_var is None else ec.process_var
             return DerivativeFreeKF(
@@ -185,11 +185,11 @@ def build_estimator(scn: Scenario, model: Model, sensors: Sensors) -> Estimator 
                 process_var=accel,
             )
         case "hinf":
-            from estimators.hinf_kf import HInfinityKF
+            from unimoto.estimators.hinf_kf import HInfinityKF
 
             return HInfinityKF(model=model, meas_std=meas_std, process_var=pv, theta=ec.theta)
         case "ukf":
-            from estimators.ukf import UKF
+            from unimoto.estimators.ukf import UKF
 
             return UKF(model=model, meas_std=meas_std, process_var=pv)
     raise AssertionError(f"unhandled estimator {ec.kind}")
@@ -199,7 +199,7 @@ def build(scn: Scenario) -> Setup:
     plant = build_plant(scn)
     params = getattr(plant, "params", None) if scn.vehicle == "motorcycle" else None
     if params is not None and scn.controller.model_terms:
-        from harness.plants_motorcycle import MujocoMotorcyclePlant
+        from unimoto.harness.plants.motorcycle import MujocoMotorcyclePlant
 
         assert isinstance(plant, MujocoMotorcyclePlant)  # the schema allows no other
         terms = set(scn.controller.model_terms)
@@ -210,11 +210,11 @@ def build(scn: Scenario) -> Setup:
             lean_steer="lean_steer" in terms,
         )
     if scn.vehicle == "unicycle":
-        from models.unicycle import unicycle_model
+        from unimoto.models.unicycle import unicycle_model
 
         model = unicycle_model()
     else:
-        from models.motorcycle import motorcycle_model
+        from unimoto.models.motorcycle import motorcycle_model
 
         model = motorcycle_model(params or MotorcycleParams())
     reference = build_reference(scn, model, params)

@@ -18,7 +18,7 @@ from typing import Any
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-from models.errors import ScenarioError, UnimotoError  # noqa: E402
+from unimoto.models.errors import ScenarioError, UnimotoError  # noqa: E402
 
 
 def _fmt(v: Any) -> str:
@@ -55,10 +55,10 @@ def _quiet() -> bool:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from harness import run as run_mod
-    from harness.scenario import load
+    from unimoto.harness import run as run_mod
+    from unimoto.harness.scenario import load_named
 
-    scn = load(args.scenario, args.set)
+    scn = load_named(args.scenario, args.set)
     stop = run_mod.install_signal_handlers()
     out = run_mod.run(
         scenario=scn, out_dir=Path(args.out), stop=stop, progress=not _quiet(), source=args.scenario
@@ -68,11 +68,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_suite(args: argparse.Namespace) -> int:
-    from harness.suite import run_suite
+    from unimoto.harness import shipped
+    from unimoto.harness.batch.suite import run_suite
 
     return run_suite(
-        paths=[Path(p) for p in args.paths] or [Path("scenarios")],
-        baseline=Path(args.baseline),
+        paths=[Path(p) for p in args.paths] or [shipped.scenarios_dir()],
+        baseline=Path(args.baseline) if args.baseline else shipped.baseline_path(),
         update=args.update,
         jobs=args.jobs,
         out_dir=Path(args.out),
@@ -81,10 +82,14 @@ def cmd_suite(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from harness.sweep import run_sweep
+    from unimoto.harness import shipped
+    from unimoto.harness.batch.sweep import run_sweep
+    from unimoto.harness.scenario import resolve
 
+    path = Path(args.scenario)
+    sweep_named = None if path.exists() else shipped.sweep_path(args.scenario)
     return run_sweep(
-        scenario=Path(args.scenario),
+        scenario=sweep_named or resolve(args.scenario),
         grids=args.grid,
         overrides=args.set,
         seeds=args.seeds,
@@ -96,8 +101,24 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     )
 
 
+def cmd_list(args: argparse.Namespace) -> int:
+    from unimoto.harness import shipped
+    from unimoto.harness.scenario import load
+
+    names = shipped.scenario_names()
+    width = max(len(n) for n in names) + 2
+    for name in names:
+        scn = load(shipped.scenario_path(name))  # type: ignore[arg-type]
+        est = scn.estimator.kind if scn.estimator.kind != "none" else "true state"
+        print(
+            f"{name.ljust(width)}{scn.vehicle} on {scn.plant.kind}, {scn.reference.path}, "
+            f"{scn.controller.kind} on {est}, {scn.duration:g} s"
+        )
+    return 0
+
+
 def cmd_inspect(args: argparse.Namespace) -> int:
-    from harness.inspect import describe
+    from unimoto.harness.output.describe import describe
 
     print(describe(Path(args.path)))
     return 0
@@ -106,8 +127,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 def cmd_plot(args: argparse.Namespace) -> int:
     import json
 
-    from harness.plot import plot_run
-    from harness.result import load_arrays
+    from unimoto.harness.output.arrays import load_arrays
+    from unimoto.harness.output.plot import plot_run
 
     path = Path(args.path)
     if path.suffix == ".json":
@@ -135,11 +156,14 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from harness.bench import main as bench_main
+    from unimoto.harness.bench.report import main as bench_main
 
     return bench_main(
         out=Path(args.out) if args.out else None, quick=args.quick, riccati_only=args.riccati
     )
+
+
+_SET_HELP = "override a dotted scenario key with a YAML value, e.g. controller.rho=20"
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -147,37 +171,57 @@ def make_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run one scenario headless")
-    r.add_argument("scenario")
+    r.add_argument(
+        "scenario", help="a scenario YAML file, or a shipped scenario's name (`unimoto list`)"
+    )
     r.add_argument("--out", default="runs", help="output directory (default runs/)")
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=_SET_HELP)
     r.set_defaults(func=cmd_run)
 
     s = sub.add_parser("suite", help="run scenarios and compare RMSE with the baseline")
-    s.add_argument("paths", nargs="*", help="scenario files or folders (default scenarios/)")
-    s.add_argument("--baseline", default="scenarios/baseline.json")
-    s.add_argument("--update", action="store_true", help="rewrite the baseline")
-    s.add_argument("--jobs", type=int, default=1)
-    s.add_argument("--out", default="runs/suite")
+    s.add_argument(
+        "paths", nargs="*", help="scenario files or folders (default: the shipped scenarios)"
+    )
+    s.add_argument(
+        "--baseline", default=None, help="baseline JSON file (default: the shipped baseline)"
+    )
+    s.add_argument("--update", action="store_true", help="rewrite the baseline from these runs")
+    s.add_argument("--jobs", type=int, default=1, help="parallel worker processes (default 1)")
+    s.add_argument("--out", default="runs/suite", help="output directory (default runs/suite/)")
     s.set_defaults(func=cmd_suite)
 
     w = sub.add_parser("sweep", help="grid x seeds of one scenario")
-    w.add_argument("scenario")
-    w.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...")
-    w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    w.add_argument("--seeds", type=int, default=1)
-    w.add_argument("--jobs", type=int, default=1)
-    w.add_argument("--backend", choices=["local", "ray"], default="local")
+    w.add_argument("scenario", help="a scenario YAML file, or a shipped scenario's or sweep's name")
+    w.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...",
+        help="a dotted key and the values it takes; several grids make a cartesian product",
+    )
+    w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=_SET_HELP)
+    w.add_argument("--seeds", type=int, default=1, help="seeds per cell: seed, seed+1, ...")
+    w.add_argument("--jobs", type=int, default=1, help="parallel worker processes (default 1)")
+    w.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="local process pool, or Ray tasks (the ray extra)",
+    )
     w.add_argument("--address", default=None, help="Ray cluster address (default: local Ray)")
-    w.add_argument("--out", default="runs/sweep")
+    w.add_argument("--out", default="runs/sweep", help="output directory (default runs/sweep/)")
     w.set_defaults(func=cmd_sweep)
 
+    ls = sub.add_parser("list", help="the shipped scenarios, one line each")
+    ls.set_defaults(func=cmd_list)
+
     i = sub.add_parser("inspect", help="describe a RUN.rrd or RUN.json")
-    i.add_argument("path")
+    i.add_argument("path", help="a recording (.rrd) or a metrics file (.json) of a run")
     i.set_defaults(func=cmd_inspect)
 
     pl = sub.add_parser("plot", help="PNG figures of a run")
-    pl.add_argument("path", help="RUN.json")
-    pl.add_argument("--out", default=None)
+    pl.add_argument("path", help="the run's metrics file (RUN.json) or its arrays (RUN.npz)")
+    pl.add_argument("--out", default=None, help="output directory (default: beside RUN.json)")
     pl.set_defaults(func=cmd_plot)
 
     b = sub.add_parser("bench", help="benchmark ratios measured side by side")

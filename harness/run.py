@@ -20,16 +20,16 @@ from typing import Any
 
 import numpy as np
 
-from estimators.observability import unobservable_states
-from harness import metrics as metrics_mod
-from harness.atomic import write_atomic, write_text_atomic
-from harness.build import Setup, build
-from harness.reference_table import TabulatedReference
-from harness.result import RunArrays, save_arrays
-from harness.scenario import Scenario, to_yaml
-from models.base import Model
-from models.belief import Belief
-from models.errors import EstimatorError, RiccatiInfeasible, ScenarioError
+from unimoto.estimators.observability import unobservable_states
+from unimoto.harness.build import Setup, build
+from unimoto.harness.output import metrics as metrics_mod
+from unimoto.harness.output.arrays import RunArrays, save_arrays
+from unimoto.harness.output.atomic import write_atomic, write_text_atomic
+from unimoto.harness.references.table import TabulatedReference
+from unimoto.harness.scenario import Scenario, to_yaml
+from unimoto.models.base import Model
+from unimoto.models.belief import Belief
+from unimoto.models.errors import EstimatorError, RiccatiInfeasible, ScenarioError
 
 # Position error [m] beyond which a run is called diverged.
 DIVERGED_POSITION_M = 100.0
@@ -266,7 +266,7 @@ def run(
     that refuses its settings) raises ScenarioError naming `source`, before any
     output is written.
     """
-    from harness.record import write_recording
+    from unimoto.harness.output.recording import write_recording
 
     name = scenario.name or "run"
     out_dir.mkdir(parents=True, exist_ok=True)

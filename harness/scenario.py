@@ -22,8 +22,8 @@ from pydantic import (
     model_validator,
 )
 
-from models import motorcycle, unicycle
-from models.errors import ScenarioError
+from unimoto.models import motorcycle, unicycle
+from unimoto.models.errors import ScenarioError
 
 UNICYCLE_PATHS = ("circle", "eight", "curve", "parking", "waypoints")
 MOTORCYCLE_PATHS = ("lane_change", "circle", "slalom", "overtake", "waypoints")
@@ -342,6 +342,33 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     if scn.name is None:
         scn = scn.model_copy(update={"name": path.stem})
     return scn
+
+
+def resolve(source: str | Path) -> Path:
+    """The scenario file that `source` names: an existing file path, else a shipped scenario's name.
+
+    A file path wins over a shipped name, so a user's `unicycle_circle` file in the working
+    directory is the one that runs.
+    """
+    from unimoto.harness import shipped
+
+    path = Path(source)
+    if path.exists():
+        return path
+    if path.suffix in (".yaml", ".yml") or len(path.parts) > 1:
+        raise ScenarioError(f"{path}: file not found")
+    named = shipped.scenario_path(str(source))
+    if named is not None:
+        return named
+    raise ScenarioError(
+        f"{source}: file not found, and no shipped scenario has that name "
+        "(`unimoto list` names them)"
+    )
+
+
+def load_named(source: str | Path, overrides: list[str] | None = None) -> Scenario:
+    """`load` of a file path or of a shipped scenario's name (see `resolve`)."""
+    return load(resolve(source), overrides)
 
 
 def to_yaml(scn: Scenario) -> str:

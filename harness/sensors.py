@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.base import FloatArray, Model, wrap_angle
+from unimoto.models.base import FloatArray, Model, wrap_angle
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.base import FloatArray
+from unimoto.models.base import FloatArray
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ from functools import partial
 import numpy as np
 from scipy.optimize import brentq
 
-from models.base import FloatArray, Model
+from unimoto.models.base import FloatArray, Model
 
 STATE_NAMES = ("x", "y", "psi", "phi", "phi_dot", "v", "delta")
 INPUT_NAMES = ("v_dot", "delta_dot")

@@ -12,7 +12,7 @@ from functools import partial
 
 import numpy as np
 
-from models.base import FloatArray, Model
+from unimoto.models.base import FloatArray, Model
 
 STATE_NAMES = ("x", "y", "theta")
 INPUT_NAMES = ("v", "omega")

@@ -12,10 +12,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def cli(*args: str, cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess[str]:
-    """`python -m harness ARGS` in a subprocess, as CI runs it (quiet, headless)."""
-    env = {**os.environ, "CI": "true", "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+    """`python -m unimoto ARGS` in a subprocess, as CI runs it (quiet, headless)."""
+    env = {**os.environ, "CI": "true", "MPLBACKEND": "Agg"}
     return subprocess.run(
-        [sys.executable, "-m", "harness", *args],
+        [sys.executable, "-m", "unimoto", *args],
         cwd=cwd,
         capture_output=True,
         text=True,

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from harness import plants_bicycle as pb
+from unimoto.harness.fidelity import bicycle as pb
 
 LAMBDA = np.pi / 10  # steer axis tilt [rad]
 W = 1.02  # wheelbase [m]

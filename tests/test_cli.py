@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import ROOT, cli, rrd_verify
+from tests.helpers import cli, rrd_verify
 
 SHORT = """\
 name: short
@@ -113,9 +113,9 @@ def test_infeasible_riccati_still_writes_valid_outputs(tmp_path: Path) -> None:
 def test_sigint_midway_writes_interrupted_outputs(tmp_path: Path) -> None:
     scn = tmp_path / "long.yaml"
     scn.write_text(SHORT.replace("duration: 4.0", "duration: 600.0").replace("short", "long"))
-    env = {**os.environ, "CI": "true", "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "CI": "true"}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "harness", "run", str(scn), "--out", str(tmp_path / "o")],
+        [sys.executable, "-m", "unimoto", "run", str(scn), "--out", str(tmp_path / "o")],
         cwd=tmp_path,
         env=env,
         stdout=subprocess.PIPE,

@@ -18,21 +18,21 @@ from functools import cache
 import numpy as np
 import pytest
 
-from estimators.base import Estimator
-from estimators.dkf import (
+from unimoto.estimators.base import Estimator
+from unimoto.estimators.dkf import (
     DerivativeFreeKF,
     check_channels,
     flat_to_pose,
     fuse_heading,
     velocity_heading,
 )
-from estimators.ekf import EKF, ekf_predict, ekf_update, process_noise
-from estimators.hinf_kf import HInfinityKF
-from estimators.ukf import UKF, angle_aware_mean
-from harness.plants import ModelPlant
-from models.base import FloatArray, Model, wrap_angle
-from models.errors import EstimatorError
-from models.unicycle import unicycle_model
+from unimoto.estimators.ekf import EKF, ekf_predict, ekf_update, process_noise
+from unimoto.estimators.hinf_kf import HInfinityKF
+from unimoto.estimators.ukf import UKF, angle_aware_mean
+from unimoto.harness.plants.model import ModelPlant
+from unimoto.models.base import FloatArray, Model, wrap_angle
+from unimoto.models.errors import EstimatorError
+from unimoto.models.unicycle import unicycle_model
 
 DT = 0.01  # filter / sensor period [s]
 GPS_STD = 0.05  # [m]

@@ -5,17 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.flatness import (
+from unimoto.controllers.flatness import (
     FlatnessController,
     compensator,
     flat_accelerations,
     gains_from_poles,
 )
-from estimators.dkf import DerivativeFreeKF
-from harness.plants import ModelPlant
-from models.base import FloatArray
-from models.belief import Belief
-from models.unicycle import unicycle_model
+from unimoto.estimators.dkf import DerivativeFreeKF
+from unimoto.harness.plants.model import ModelPlant
+from unimoto.models.base import FloatArray
+from unimoto.models.belief import Belief
+from unimoto.models.unicycle import unicycle_model
 
 UNI = unicycle_model()
 DT = 0.01  # control period [s]

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from controllers.hinf import HinfController, LqrController, hinf_input
-from harness.plants import ModelPlant
-from models import motorcycle
-from models.base import Model
-from models.belief import Belief
-from models.errors import RiccatiInfeasible
-from models.unicycle import unicycle_model
+from unimoto.controllers.hinf import HinfController, LqrController, hinf_input
+from unimoto.harness.plants.model import ModelPlant
+from unimoto.models import motorcycle
+from unimoto.models.base import Model
+from unimoto.models.belief import Belief
+from unimoto.models.errors import RiccatiInfeasible
+from unimoto.models.unicycle import unicycle_model
 
 DT = 0.01  # control period [s] (100 Hz)
 UNICYCLE = unicycle_model()

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
-from estimators.ekf import EKF
-from estimators.hinf_kf import HInfinityKF, hinf_condition, hinf_predict, hinf_update
-from models.base import FloatArray, wrap_angle
-from models.errors import EstimatorError
-from models.unicycle import unicycle_model
+from unimoto.estimators.ekf import EKF
+from unimoto.estimators.hinf_kf import HInfinityKF, hinf_condition, hinf_predict, hinf_update
+from unimoto.models.base import FloatArray, wrap_angle
+from unimoto.models.errors import EstimatorError
+from unimoto.models.unicycle import unicycle_model
 
 UNI = unicycle_model()
 STD = np.array([0.05, 0.05, 0.05])

@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.record_read import read_column, read_text, summarize
-from harness.run import run
-from harness.scenario import load
-from models.base import wrap_angle
 from tests.helpers import cli, rrd_verify
+from unimoto.harness.output.recording_read import read_column, read_text, summarize
+from unimoto.harness.run import run
+from unimoto.harness.scenario import load
+from unimoto.models.base import wrap_angle
 
 BASE = """\
 vehicle: unicycle
@@ -231,8 +231,8 @@ def test_odometry_channels_replace_the_command_in_the_prediction(tmp_path: Path)
 
 
 def test_sensors_put_due_odometry_in_place_of_the_command() -> None:
-    from harness.sensors import Sensors
-    from models.unicycle import unicycle_model
+    from unimoto.harness.sensors import Sensors
+    from unimoto.models.unicycle import unicycle_model
 
     s = Sensors.build(unicycle_model(), ["x", "omega"], [0.1, 1e-9], [100.0, 50.0], 100.0)
     assert list(s.idx) == [0] and list(s.inputs.idx) == [1]

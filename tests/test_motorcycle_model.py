@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from models.motorcycle import (
+from unimoto.models.motorcycle import (
     MotorcycleParams,
     drift,
     f,
@@ -247,7 +247,7 @@ def test_defaults_are_bit_identical_to_the_seed_model(params: MotorcycleParams) 
 
 def test_mujoco_plant_gyro_kappa() -> None:
     """gyro_kappa of the shipped MJCF: (0.75 + 0.65) kg m^2 / (200 kg 0.55 m 0.3 m) = 0.0424."""
-    from harness.plants_motorcycle import MujocoMotorcyclePlant
+    from unimoto.harness.plants.motorcycle import MujocoMotorcyclePlant
 
     plant = MujocoMotorcyclePlant()
     assert plant.gyro_kappa == pytest.approx(1.4 / (200.0 * plant.params.h * 0.3), rel=1e-12)

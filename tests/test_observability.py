@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimators.observability import (
+from unimoto.estimators.observability import (
     observability_matrix,
     observable_basis,
     unobservable_measured,
     unobservable_states,
 )
-from models.errors import EstimatorError
-from models.unicycle import STATE_NAMES, jacobians, unicycle_model
+from unimoto.models.errors import EstimatorError
+from unimoto.models.unicycle import STATE_NAMES, jacobians, unicycle_model
 
 MOTO_NAMES = ("x", "y", "psi", "phi", "phi_dot", "v", "delta")
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.plants import ModelPlant, rk4_step
-from models.unicycle import unicycle_model
+from unimoto.harness.plants.model import ModelPlant, rk4_step
+from unimoto.models.unicycle import unicycle_model
 
 V, OMEGA = 1.0, 0.5  # [m/s], [rad/s]
 

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.plants_motorcycle import MujocoMotorcyclePlant, ground_contact
-from models.motorcycle import MotorcycleParams, lean_for_turn
+from unimoto.harness.plants.motorcycle import MujocoMotorcyclePlant, ground_contact
+from unimoto.models.motorcycle import MotorcycleParams, lean_for_turn
 
 DT = 0.01  # control period [s]
 

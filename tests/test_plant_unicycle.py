@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from harness.plants_geometry import body_names, visual_geoms
-from harness.plants_mujoco import (
+from unimoto.harness.plants.geometry import body_names, visual_geoms
+from unimoto.harness.plants.unicycle import (
     MujocoUnicyclePlant,
     quat_mul,
     rate_limit,

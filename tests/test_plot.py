@@ -7,7 +7,8 @@ from pathlib import Path
 import matplotlib.image as mpimg
 import numpy as np
 
-from harness.plot import (
+from unimoto.harness.output.arrays import RunArrays
+from unimoto.harness.output.plot import (
     KINDS,
     errors_figure,
     figure_pixels,
@@ -15,8 +16,7 @@ from harness.plot import (
     plot_run,
     states_figure,
 )
-from harness.result import RunArrays
-from models.base import wrap_angle
+from unimoto.models.base import wrap_angle
 
 
 def make_arrays(n_steps: int = 300, *, seed: int = 0, estimate: bool = True) -> RunArrays:

@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from harness.inspect import describe
-from harness.record import quat_wxyz_to_xyzw, write_recording
-from harness.record_read import read_column, read_static, read_text, summarize
-from harness.result import GeomVisual, RunArrays
-from models.base import wrap_angle
-from models.errors import ScenarioError
+from unimoto.harness.output.arrays import GeomVisual, RunArrays
+from unimoto.harness.output.describe import describe
+from unimoto.harness.output.recording import quat_wxyz_to_xyzw, write_recording
+from unimoto.harness.output.recording_read import read_column, read_static, read_text, summarize
+from unimoto.models.base import wrap_angle
+from unimoto.models.errors import ScenarioError
 
 SCENARIO = "name: synthetic_circle\nvehicle: unicycle\nduration: 4.0\n"
 METRICS = {

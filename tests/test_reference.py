@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from harness.reference import UNICYCLE_PATHS, unicycle_reference
-from harness.spline import quintic_hermite, smoothstep, waypoint_curve
+from unimoto.harness.references.spline import quintic_hermite, smoothstep, waypoint_curve
+from unimoto.harness.references.unicycle import UNICYCLE_PATHS, unicycle_reference
 
 WAYPOINTS = [[0.0, 0.0], [3.0, 1.0], [6.0, -1.0], [9.0, 2.0], [7.0, 5.0]]
 

@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-import models.motorcycle as mm
-from harness.reference_motorcycle import (
+import unimoto.models.motorcycle as mm
+from unimoto.harness.references.motorcycle import (
     MOTORCYCLE_PATHS,
     balance_lean,
     motorcycle_reference,
 )
-from models.motorcycle import MotorcycleParams
+from unimoto.models.motorcycle import MotorcycleParams
 
 P = MotorcycleParams()
 SPEED = 5.0

@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from controllers.riccati import (
+from unimoto.controllers.riccati import (
     from_eq_7_19,
     lyapunov,
     min_rho,
     riccati_s,
     solve_hinf_are,
 )
-from models import unicycle
-from models.errors import RiccatiInfeasible
+from unimoto.models import unicycle
+from unimoto.models.errors import RiccatiInfeasible
 
 R_U = 0.1  # control weight r of the unicycle tests
 Q3 = 10.0 * np.eye(3)

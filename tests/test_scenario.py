@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from harness.scenario import apply_overrides, load, parse_override, to_yaml
-from models.errors import ScenarioError
+from unimoto.harness.scenario import apply_overrides, load, parse_override, to_yaml
+from unimoto.models.errors import ScenarioError
 
 GOOD = """\
 vehicle: unicycle

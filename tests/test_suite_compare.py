@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from harness.suite import compare, updated_baseline
+from unimoto.harness.batch.suite import compare, updated_baseline
 
 BASE = {
     "tolerance": {"rtol": 0.1, "atol": 1e-5},

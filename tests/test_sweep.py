@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from harness.scenario import parse_override
-from harness.sweep import (
+from tests.helpers import cli
+from unimoto.harness.batch.sweep import (
     Cell,
     Job,
     aggregate,
@@ -25,8 +25,8 @@ from harness.sweep import (
     sweep,
     write_table,
 )
-from models.errors import ScenarioError
-from tests.helpers import cli
+from unimoto.harness.scenario import parse_override
+from unimoto.models.errors import ScenarioError
 
 ROOT = Path(__file__).resolve().parents[1]
 # The paper's model as plant (MuJoCo is not the point here), 3 s, seeded input noise so

@@ -30,7 +30,7 @@ from typing import Protocol
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
-from models.base import FloatArray
+from unimoto.models.base import FloatArray
 
 # Degree-7 smoothstep S(u) and its derivatives, ascending coefficients.
 _S7 = np.array([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])

@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from harness.result import RunArrays
-from models.base import FloatArray, Model
+from unimoto.harness.output.arrays import RunArrays
+from unimoto.models.base import FloatArray, Model
 
 
 def _rms(e: FloatArray) -> FloatArray:

@@ -13,8 +13,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from harness.record_read import read_text, summarize
-from models.errors import ScenarioError
+from unimoto.harness.output.recording_read import read_text, summarize
+from unimoto.models.errors import ScenarioError
 
 
 def _fmt_errors(values: Any) -> str:

@@ -34,9 +34,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from harness.atomic import write_text_atomic
-from harness.workers import process_pool
-from models.errors import ScenarioError
+from unimoto.harness.batch.workers import process_pool
+from unimoto.harness.output.atomic import write_text_atomic
+from unimoto.models.errors import ScenarioError
 
 DEFAULT_RTOL = 0.10
 DEFAULT_ATOL = 1e-5
@@ -58,8 +58,8 @@ def find_scenarios(paths: Iterable[Path]) -> list[Path]:
 
 def run_one(path: str, out_dir: str) -> dict[str, Any]:
     """Run one scenario file (in a worker process); never raises for a bad scenario."""
-    from harness.run import run
-    from harness.scenario import load
+    from unimoto.harness.run import run
+    from unimoto.harness.scenario import load
 
     try:
         scn = load(path)

@@ -36,9 +36,14 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from harness.atomic import write_atomic
-from harness.result import GeomVisual, RunArrays, on_reference_branch, tracking_errors
-from models.base import FloatArray
+from unimoto.harness.output.arrays import (
+    GeomVisual,
+    RunArrays,
+    on_reference_branch,
+    tracking_errors,
+)
+from unimoto.harness.output.atomic import write_atomic
+from unimoto.models.base import FloatArray
 
 TIMELINE = "sim_time"
 

@@ -16,7 +16,7 @@ import multiprocessing
 import threading
 from concurrent.futures import ProcessPoolExecutor
 
-PRELOAD = ("harness.run", "harness.build", "harness.record")
+PRELOAD = ("unimoto.harness.run", "unimoto.harness.build", "unimoto.harness.output.recording")
 
 
 def process_pool(workers: int) -> ProcessPoolExecutor:

@@ -18,13 +18,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from harness.plants_geometry import body_names, visual_geoms
-from harness.plants_health import instability
-from harness.result import GeomVisual
-from models.base import FloatArray, Model, wrap_angle
-from models.unicycle import unicycle_model
-
-ASSET_DIR = Path(__file__).resolve().parents[1] / "assets" / "mjcf"
+from unimoto.harness.output.arrays import GeomVisual
+from unimoto.harness.plants.geometry import body_names, visual_geoms
+from unimoto.harness.plants.health import instability
+from unimoto.harness.shipped import mjcf_path
+from unimoto.models.base import FloatArray, Model, wrap_angle
+from unimoto.models.unicycle import unicycle_model
 
 _SETTLE_S = 1.0  # [s] of standing still that finds the resting height and tilt
 _UNWRAP_STEPS = 50  # physics steps between heading unwraps (|omega| < pi / (50 dt) rad/s)
@@ -114,7 +113,7 @@ class MujocoUnicyclePlant:
             raise ValueError(f"mass_scale must be positive, got {mass_scale}")
         if wheel_accel_limit <= 0.0:
             raise ValueError(f"wheel_accel_limit must be positive, got {wheel_accel_limit}")
-        path = Path(xml_path) if xml_path is not None else ASSET_DIR / "unicycle.xml"
+        path = Path(xml_path) if xml_path is not None else mjcf_path("unicycle.xml")
         m = mujoco.MjModel.from_xml_path(str(path))
         m.opt.timestep = timestep
         # A blow-up must show as a non-finite state, not as a silent reset to qpos0.

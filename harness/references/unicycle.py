@@ -43,9 +43,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from harness.spline import CurveMotion, curve_motion, smoothstep, waypoint_curve
-from models.base import FloatArray
-from models.unicycle import INPUT_NAMES, STATE_NAMES
+from unimoto.harness.references.spline import CurveMotion, curve_motion, smoothstep, waypoint_curve
+from unimoto.models.base import FloatArray
+from unimoto.models.unicycle import INPUT_NAMES, STATE_NAMES
 
 UNICYCLE_PATHS = ("circle", "eight", "curve", "parking", "waypoints")
 

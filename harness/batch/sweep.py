@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-from harness.atomic import write_text_atomic
-from harness.workers import process_pool
-from models.errors import ScenarioError
+from unimoto.harness.batch.workers import process_pool
+from unimoto.harness.output.atomic import write_text_atomic
+from unimoto.models.errors import ScenarioError
 
 
 @dataclass(frozen=True)
@@ -169,8 +169,8 @@ def make_jobs(base_name: str, base_seed: int, cells: list[Cell], seeds: int) -> 
 
 def run_job(scenario: str, overrides: tuple[str, ...], out_dir: str) -> dict[str, Any]:
     """One run of a sweep (in a worker); a failure of any kind is returned, not raised."""
-    from harness.run import run
-    from harness.scenario import load
+    from unimoto.harness.run import run
+    from unimoto.harness.scenario import load
 
     try:
         scn = load(scenario, list(overrides))
@@ -323,7 +323,7 @@ def sweep(
     progress: bool = False,
 ) -> tuple[list[dict[str, Any]], list[Job], list[dict[str, Any]]]:
     """Run a sweep; returns (table rows, jobs, per-run metrics in job order)."""
-    from harness.scenario import load
+    from unimoto.harness.scenario import load
 
     if seeds < 1:
         raise ScenarioError("--seeds must be at least 1")

@@ -1,4 +1,4 @@
-"""Read a recording written by `harness.record` back, with Rerun's own reader.
+"""Read a recording written by `unimoto.harness.output.recording` back, with Rerun's own reader.
 
 `rerun.chunk.RrdReader` (rerun-sdk 0.41) streams the chunks of a file; each
 chunk converts to a pyarrow RecordBatch. That needs no extra beyond rerun-sdk
@@ -16,8 +16,8 @@ import numpy as np
 import pyarrow as pa
 from rerun.chunk import Chunk, RrdReader
 
-from harness.record import TIMELINE
-from models.errors import ScenarioError
+from unimoto.harness.output.recording import TIMELINE
+from unimoto.models.errors import ScenarioError
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
-from models.base import FloatArray, Reference
+from unimoto.models.base import FloatArray, Reference
 
 
 class BatchedReference(Reference, Protocol):

@@ -29,9 +29,8 @@ import mujoco
 import numpy as np
 from scipy.optimize import brentq
 
-from models.base import FloatArray
-
-BENCHMARK_XML = Path(__file__).resolve().parents[1] / "assets" / "mjcf" / "benchmark_bicycle.xml"
+from unimoto.harness.shipped import mjcf_path
+from unimoto.models.base import FloatArray
 
 # Published results, Meijaard et al. (2007), Table 2 and Sect. 7.
 PUBLISHED_WEAVE_SPEED = 4.2924  # [m/s]
@@ -62,9 +61,9 @@ class BicycleModes:
     contact: tuple[complex, ...]
 
 
-def load_benchmark_bicycle(path: Path | str = BENCHMARK_XML) -> mujoco.MjModel:
+def load_benchmark_bicycle(path: Path | str | None = None) -> mujoco.MjModel:
     """Compile the benchmark bicycle MJCF."""
-    return mujoco.MjModel.from_xml_path(str(path))
+    return mujoco.MjModel.from_xml_path(str(path or mjcf_path("benchmark_bicycle.xml")))
 
 
 def _dof(m: mujoco.MjModel, joint: str) -> int:

@@ -63,8 +63,7 @@ from typing import Literal
 import numpy as np
 from scipy.integrate import solve_bvp
 
-from harness.reference import CircleCurve
-from harness.spline import (
+from unimoto.harness.references.spline import (
     CurveMotion,
     PiecewisePoly,
     PlanarCurve,
@@ -73,8 +72,9 @@ from harness.spline import (
     smoothstep,
     waypoint_curve,
 )
-from models.base import FloatArray
-from models.motorcycle import INPUT_NAMES, STATE_NAMES, MotorcycleParams
+from unimoto.harness.references.unicycle import CircleCurve
+from unimoto.models.base import FloatArray
+from unimoto.models.motorcycle import INPUT_NAMES, STATE_NAMES, MotorcycleParams
 
 MOTORCYCLE_PATHS = ("lane_change", "circle", "slalom", "overtake", "waypoints")
 

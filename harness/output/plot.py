@@ -15,7 +15,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from harness.result import RunArrays, on_reference_branch, tracking_errors
+from unimoto.harness.output.arrays import RunArrays, on_reference_branch, tracking_errors
 
 DPI = 100
 PATH_SIZE_IN = (6.0, 6.0)  # [in] width, height of the x-y figure

@@ -11,8 +11,8 @@ from typing import Protocol
 
 import numpy as np
 
-from harness.result import GeomVisual
-from models.base import FloatArray, Model
+from unimoto.harness.output.arrays import GeomVisual
+from unimoto.models.base import FloatArray, Model
 
 
 class Plant(Protocol):

@@ -16,13 +16,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from harness.plants_geometry import body_names, visual_geoms
-from harness.plants_health import instability
-from harness.result import GeomVisual
-from models.base import FloatArray
-from models.motorcycle import MotorcycleParams, motorcycle_model
-
-DEFAULT_XML = Path(__file__).resolve().parent.parent / "assets" / "mjcf" / "motorcycle.xml"
+from unimoto.harness.output.arrays import GeomVisual
+from unimoto.harness.plants.geometry import body_names, visual_geoms
+from unimoto.harness.plants.health import instability
+from unimoto.harness.shipped import mjcf_path
+from unimoto.models.base import FloatArray
+from unimoto.models.motorcycle import MotorcycleParams, motorcycle_model
 
 _TYRES = ("rear_tyre", "front_tyre")
 _GROUND = "ground"
@@ -174,7 +173,7 @@ class MujocoMotorcyclePlant:
         if payload_kg < 0.0:
             raise ValueError("payload_kg must not be negative")
         spec = build_spec(
-            Path(xml_path) if xml_path else DEFAULT_XML,
+            Path(xml_path) if xml_path else mjcf_path("motorcycle.xml"),
             timestep=timestep,
             trail=trail,
             head_angle=head_angle,

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from models.base import FloatArray, wrap_angle
+from unimoto.models.base import FloatArray, wrap_angle
 
 
 @dataclass(frozen=True)

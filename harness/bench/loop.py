@@ -22,13 +22,13 @@ from typing import Any
 
 import yaml
 
-from harness.scenario import Scenario, validate
+from unimoto.harness import shipped
+from unimoto.harness.scenario import Scenario, validate
 
-ROOT = Path(__file__).resolve().parents[1]
 # The benchmark runs the shipped lane-change scenario (H-infinity control on the
 # H-infinity Kalman filter), so its figures describe what users run.
 MOTO_BENCH: dict[str, Any] = {
-    **yaml.safe_load((ROOT / "scenarios" / "motorcycle_lane_change.yaml").read_text()),
+    **yaml.safe_load(shipped.scenarios_dir().joinpath("motorcycle_lane_change.yaml").read_text()),
     "name": "bench_motorcycle",
 }
 
@@ -46,9 +46,9 @@ def _scenario(tree: dict[str, Any], **changes: Any) -> Scenario:
 
 def bench_run(out_dir: Path) -> dict[str, float]:
     """Loop vs bare physics, the scipy solver beside it, and the recording's share."""
-    from harness.build import build_plant
-    from harness.plants_bench import bare_step_seconds
-    from harness.run import run
+    from unimoto.harness.bench.bare import bare_step_seconds
+    from unimoto.harness.build import build_plant
+    from unimoto.harness.run import run
 
     fast = _scenario(MOTO_BENCH)
     scipy_scn = _scenario(MOTO_BENCH, name="bench_motorcycle_scipy", controller__solver="scipy")
@@ -74,7 +74,7 @@ def bench_run(out_dir: Path) -> dict[str, float]:
 
 
 def _initial(scn: Scenario) -> tuple[Any, Any]:
-    from harness.build import build
+    from unimoto.harness.build import build
 
     setup = build(scn)
     return setup.reference.state(0.0), setup.reference.input(0.0)
@@ -114,10 +114,8 @@ def bench_sweep(out_dir: Path, *, cells: int = 8) -> dict[str, Any]:
 
 def _cli(args: list[str]) -> subprocess.CompletedProcess[str]:
     env = {**os.environ, "CI": "true"}
-    root = str(Path(__file__).resolve().parents[1])
-    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
     return subprocess.run(
-        [sys.executable, "-m", "harness", *args],
+        [sys.executable, "-m", "unimoto", *args],
         capture_output=True,
         text=True,
         env=env,
@@ -133,12 +131,10 @@ def bench_memory(out_dir: Path) -> dict[str, float]:
     scn_path = out_dir / "bench_motorcycle_60s.yaml"
     scn_path.write_text(yaml.safe_dump(tree))
     code = (
-        "import resource, sys; from harness.cli import main; rc = main(sys.argv[1:]); "
+        "import resource, sys; from unimoto.harness.cli import main; rc = main(sys.argv[1:]); "
         "print('MAXRSS_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(rc)"
     )
     env = {**os.environ, "CI": "true"}
-    root = str(Path(__file__).resolve().parents[1])
-    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
     proc = subprocess.run(
         [sys.executable, "-c", code, "run", str(scn_path), "--out", str(out_dir)],
         capture_output=True,

@@ -1,4 +1,4 @@
-"""Benchmarks of the per-step work; `python -m harness.bench` prints the table.
+"""Benchmarks of the per-step work; `python -m unimoto.harness.bench.report` prints the table.
 
 `bench_riccati` times the Riccati solve of the H-infinity controller (eq. 7.102)
 at seeded operating points, the way the controller calls it: scipy's CARE (the
@@ -21,9 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from controllers.riccati import AreSolution, Method, solve_hinf_are
-from models import motorcycle, unicycle
-from models.base import FloatArray
+from unimoto.controllers.riccati import AreSolution, Method, solve_hinf_are
+from unimoto.models import motorcycle, unicycle
+from unimoto.models.base import FloatArray
 
 CONTROL_DT = 0.01  # [s] the control period that separates an operating point from its neighbour
 N_POINTS = 20  # operating points per problem (timed calls cycle through them)
@@ -208,7 +208,7 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
     import tempfile
     from pathlib import Path
 
-    from harness.bench_loop import bench_memory, bench_run, bench_sweep
+    from unimoto.harness.bench.loop import bench_memory, bench_run, bench_sweep
 
     ric = bench_riccati(repeats=60 if quick else 300)
     figures: dict[str, Any] = {"riccati": ric}

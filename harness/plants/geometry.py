@@ -10,7 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from harness.result import GeomVisual
+from unimoto.harness.output.arrays import GeomVisual
 
 # mjtGeom -> GeomVisual.kind; other types (height fields, SDFs) are not exported.
 _KINDS: dict[int, str] = {

@@ -1,0 +1,33 @@
+"""Session checks: the tests exercise the installed `unimoto`, and it must be this checkout."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import unimoto
+
+ROOT = Path(__file__).resolve().parents[1]
+# The repository folders that the distribution maps into the `unimoto` namespace.
+FOLDERS = {"api": "", "models": "models", "controllers": "controllers",
+           "estimators": "estimators", "harness": "harness"}  # fmt: skip
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """A strict editable install links each file: a module added since needs the install again."""
+    pkg = Path(unimoto.__file__).parent
+    if not (pkg / "__init__.py").is_symlink():
+        return  # a wheel, or an editable install that maps folders (nothing to go stale)
+    missing = [
+        str(src.relative_to(ROOT))
+        for folder, sub in FOLDERS.items()
+        for src in (ROOT / folder).rglob("*.py")
+        if not (pkg / sub / src.relative_to(ROOT / folder)).exists()
+    ]
+    if missing:
+        pytest.exit(
+            "the editable install predates " + ", ".join(missing[:5]) + ": run "
+            "`python -m pip install -e '.[test]' -C editable_mode=strict` again",
+            returncode=4,
+        )

@@ -1,0 +1,85 @@
+"""The installed distribution: one import package, its data found from anywhere."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import venv
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from tests.helpers import ROOT
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("wheel")
+    res = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q",
+         "-w", str(out), str(ROOT)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    (whl,) = out.glob("unimoto-*.whl")
+    return whl
+
+
+def test_wheel_holds_one_top_level_package_and_its_data(wheel: Path) -> None:
+    names = zipfile.ZipFile(wheel).namelist()
+    tops = {n.split("/")[0] for n in names}
+    assert tops == {"unimoto", next(t for t in tops if t.endswith(".dist-info"))}
+    for data in (
+        "unimoto/assets/mjcf/unicycle.xml",
+        "unimoto/assets/mjcf/motorcycle.xml",
+        "unimoto/assets/mjcf/benchmark_bicycle.xml",
+        "unimoto/scenarios/unicycle_circle.yaml",
+        "unimoto/scenarios/baseline.json",
+        "unimoto/scenarios/sweeps/table_7_4_motorcycle_mass.yaml",
+        "unimoto/py.typed",
+    ):
+        assert data in names
+    shipped = {Path(n).stem for n in names if n.startswith("unimoto/scenarios/") and
+               n.endswith(".yaml") and n.count("/") == 2}  # fmt: skip
+    assert shipped == {p.stem for p in (ROOT / "scenarios").glob("*.yaml")}
+
+
+def test_wheel_runs_a_shipped_scenario_from_a_folder_that_shadows_generic_names(
+    wheel: Path, tmp_path: Path
+) -> None:
+    env_dir = tmp_path / "venv"
+    venv.create(env_dir, system_site_packages=True, with_pip=False)
+    py = env_dir / "bin" / "python"
+    res = subprocess.run(
+        [sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps",
+         str(wheel)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    work = tmp_path / "work"
+    (work / "harness").mkdir(parents=True)
+    (work / "harness" / "__init__.py").write_text("raise ImportError('the user harness')\n")
+    (work / "models.py").write_text("raise ImportError('the user models')\n")
+    env = {**os.environ, "CI": "true", "MPLBACKEND": "Agg"}
+    env.pop("PYTHONPATH", None)
+
+    def unimoto(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [str(py), "-m", "unimoto", *args],
+            cwd=work, capture_output=True, text=True, env=env, timeout=600,
+        )  # fmt: skip
+
+    where = subprocess.run(
+        [str(py), "-c", "import unimoto; print(unimoto.__file__)"],
+        cwd=work, capture_output=True, text=True, env=env,
+    )  # fmt: skip
+    assert str(env_dir) in where.stdout, where
+    listed = unimoto("list")
+    assert listed.returncode == 0, listed.stderr
+    assert len(listed.stdout.splitlines()) == len(list((ROOT / "scenarios").glob("*.yaml")))
+    ran = unimoto("run", "unicycle_circle", "--set", "duration=2")
+    assert ran.returncode == 0, ran.stderr
+    for suffix in (".json", ".rrd", ".npz"):
+        assert (work / "runs" / f"unicycle_circle{suffix}").is_file()
