@@ -11,7 +11,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 # The loop works on 3x3 to 14x14 matrices: BLAS threads only add overhead there, and
 # they fight the sweep's worker processes for the cores. Set before numpy loads.
@@ -19,6 +19,33 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 from unimoto.models.errors import ScenarioError, UnimotoError  # noqa: E402
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a usage error as one line on stderr (exit 2) like every bad input."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _jobs(text: str) -> int:
+    """--jobs N: a whole number, at least 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{n}: must be at least 1")
+    return n
+
+
+def _out_dir(args: argparse.Namespace) -> Path:
+    """The --out folder of a command, checked before any work (ScenarioError: exit 2)."""
+    from unimoto.harness.output.atomic import check_out_dir
+
+    out = Path(args.out)
+    check_out_dir(out)
+    return out
 
 
 def _fmt(v: Any) -> str:
@@ -59,9 +86,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     from unimoto.harness.scenario import load_named
 
     scn = load_named(args.scenario, args.set)
+    out_dir = _out_dir(args)
     stop = run_mod.install_signal_handlers()
     out = run_mod.run(
-        scenario=scn, out_dir=Path(args.out), stop=stop, progress=not _quiet(), source=args.scenario
+        scenario=scn, out_dir=out_dir, stop=stop, progress=not _quiet(), source=args.scenario
     )
     print_run_table(out.metrics)
     return run_mod.exit_code(out.metrics["status"], stop)
@@ -76,7 +104,7 @@ def cmd_suite(args: argparse.Namespace) -> int:
         baseline=Path(args.baseline) if args.baseline else shipped.baseline_path(),
         update=args.update,
         jobs=args.jobs,
-        out_dir=Path(args.out),
+        out_dir=_out_dir(args),
         progress=not _quiet(),
     )
 
@@ -96,7 +124,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         backend=args.backend,
         address=args.address,
-        out_dir=Path(args.out),
+        out_dir=_out_dir(args),
         progress=not _quiet(),
     )
 
@@ -124,32 +152,50 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_plot(args: argparse.Namespace) -> int:
-    import json
+def _read_arrays(npz: Path) -> Any:
+    """The RunArrays of a run's RUN.npz; ScenarioError (one line) for any other file."""
+    import zipfile
 
     from unimoto.harness.output.arrays import load_arrays
+
+    if npz.suffix != ".npz":
+        raise ScenarioError(f"{npz}: not an arrays file (expected RUN.npz)")
+    if not npz.is_file():
+        raise ScenarioError(f"{npz}: arrays file not found (written by `unimoto run`)")
+    try:
+        arrays = load_arrays(npz)
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ScenarioError(f"{npz}: not a run's arrays file ({why})") from None
+    if len(arrays.t) == 0 or arrays.x.shape != (len(arrays.t), len(arrays.state_names)):
+        raise ScenarioError(f"{npz}: not a run's arrays file (no samples, or a wrong shape)")
+    return arrays
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from unimoto.harness.output.describe import read_metrics
     from unimoto.harness.output.plot import plot_run
 
     path = Path(args.path)
     if path.suffix == ".json":
-        try:
-            meta = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise ScenarioError(f"{path}: file not found") from None
-        except (OSError, ValueError) as exc:
-            raise ScenarioError(f"{path}: not a metrics file ({exc})") from None
-        npz = Path(meta.get("arrays") or path.with_suffix(".npz"))
+        meta = read_metrics(path)
+        arrays_field = meta.get("arrays")
+        if arrays_field is not None and not str(arrays_field).endswith(".npz"):
+            raise ScenarioError(f"{path}: arrays: {arrays_field!r} is not an .npz file")
+        npz = Path(arrays_field or path.with_suffix(".npz"))
         if not npz.is_absolute() and not npz.exists():
             npz = path.with_suffix(".npz")
-        title = f"{meta.get('scenario', path.stem)} ({meta.get('status', '?')})"
+        title = f"{meta['scenario']} ({meta['status']})"
     elif path.suffix == ".npz":
         npz, title = path, path.stem
     else:
         raise ScenarioError(f"{path}: expected a RUN.json (or its RUN.npz)")
-    if not npz.exists():
-        raise ScenarioError(f"{npz}: arrays file not found (written by `unimoto run`)")
+    arrays = _read_arrays(npz)
     out_dir = Path(args.out) if args.out else path.parent
-    files = plot_run(load_arrays(npz), out_dir=out_dir, stem=path.stem, title=title)
+    from unimoto.harness.output.atomic import check_out_dir
+
+    check_out_dir(out_dir)
+    files = plot_run(arrays, out_dir=out_dir, stem=path.stem, title=title)
     for f in files:
         print(f)
     return 0
@@ -163,11 +209,24 @@ def cmd_bench(args: argparse.Namespace) -> int:
     )
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from unimoto.harness.output.compare import DEFAULT_METRICS, compare
+
+    paths = [Path(p) for p in args.runs]
+    png = None if args.no_png else Path(args.png or paths[0].parent / "compare.png")
+    labels = args.labels.split(",") if args.labels else None
+    metrics = args.metrics.split(",") if args.metrics else DEFAULT_METRICS
+    print(compare(paths, png=png, labels=labels, metrics=metrics, markdown=args.markdown))
+    if png is not None:
+        print(png)
+    return 0
+
+
 _SET_HELP = "override a dotted scenario key with a YAML value, e.g. controller.rho=20"
 
 
 def make_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="unimoto", description=__doc__.splitlines()[0])
+    p = _Parser(prog="unimoto", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run one scenario headless")
@@ -186,7 +245,7 @@ def make_parser() -> argparse.ArgumentParser:
         "--baseline", default=None, help="baseline JSON file (default: the shipped baseline)"
     )
     s.add_argument("--update", action="store_true", help="rewrite the baseline from these runs")
-    s.add_argument("--jobs", type=int, default=1, help="parallel worker processes (default 1)")
+    s.add_argument("--jobs", type=_jobs, default=1, help="parallel worker processes (default 1)")
     s.add_argument("--out", default="runs/suite", help="output directory (default runs/suite/)")
     s.set_defaults(func=cmd_suite)
 
@@ -201,7 +260,7 @@ def make_parser() -> argparse.ArgumentParser:
     )
     w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=_SET_HELP)
     w.add_argument("--seeds", type=int, default=1, help="seeds per cell: seed, seed+1, ...")
-    w.add_argument("--jobs", type=int, default=1, help="parallel worker processes (default 1)")
+    w.add_argument("--jobs", type=_jobs, default=1, help="parallel worker processes (default 1)")
     w.add_argument(
         "--backend",
         choices=["local", "ray"],
@@ -229,6 +288,19 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
     b.add_argument("--riccati", action="store_true", help="only the Riccati solver table")
     b.set_defaults(func=cmd_bench)
+
+    c = sub.add_parser("compare", help="several runs side by side: one table, one PNG")
+    c.add_argument("runs", nargs="+", metavar="RUN.json", help="metrics files of the runs")
+    c.add_argument("--png", default=None, help="the figure (default: compare.png beside the first)")
+    c.add_argument("--no-png", action="store_true", help="print the table only")
+    c.add_argument("--labels", default=None, help="comma-separated labels, one per run")
+    c.add_argument(
+        "--metrics",
+        default=None,
+        help="comma-separated: rmse,late_rmse,max_abs_error,estimation_rmse",
+    )
+    c.add_argument("--markdown", action="store_true", help="print the table as Markdown")
+    c.set_defaults(func=cmd_compare)
     return p
 
 
@@ -247,6 +319,10 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 128 + 13  # SIGPIPE, as a shell reports it
+    except OSError as exc:  # the file system failed under a run (a full disk): one line
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"unimoto: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -1,0 +1,253 @@
+"""Several runs side by side: one table of the same metrics, one PNG of their paths and errors.
+
+`unimoto compare RUN.json RUN.json ...` reads each run's metrics JSON and, for the
+figure, its arrays (.npz, named by the JSON's "arrays" entry or beside it). The table
+has one row per run: its label, controller, status, the position RMSE
+sqrt(rmse_x^2 + rmse_y^2), and each metric asked for (default: rmse and late_rmse),
+one column per state. The PNG overlays the runs' x-y paths over their references,
+and below it plots each run's position error |p - p_ref| and the error of its first
+angle state (the heading) over time. Every figure comes from the runs' files; nothing
+is re-simulated. A file that is missing or is not a run's metrics is bad input: one
+ScenarioError line, and nothing is written.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from unimoto.harness.output.arrays import RunArrays, angle_indices, load_arrays, tracking_errors
+from unimoto.models.errors import ScenarioError
+
+DEFAULT_METRICS = ("rmse", "late_rmse")
+KNOWN_METRICS = ("rmse", "late_rmse", "max_abs_error", "estimation_rmse")
+DPI = 100
+FIGURE_IN = (13.0, 6.5)  # [in] width, height: the path on the left, two error panels right
+REF_COLOR = "0.45"
+
+
+@dataclass(frozen=True)
+class ComparedRun:
+    """One run as compare reads it: its label, its metrics and (for the figure) its arrays."""
+
+    label: str
+    json_path: Path
+    metrics: dict[str, Any]
+    arrays: RunArrays | None
+
+
+def controller_name(m: dict[str, Any]) -> str:
+    """The controller as a table shows it: the built-in kind, or the plugin's name and params."""
+    plugin = (m.get("plugins") or {}).get("controller")
+    if not plugin:
+        return str(m.get("controller", "?"))
+    name = plugin.get("factory") or plugin.get("object") or "plugin"
+    params = plugin.get("params") or {}
+    if params:
+        name += " " + ",".join(f"{k}={v}" for k, v in params.items())
+    return str(name)
+
+
+def read_metrics(path: Path) -> dict[str, Any]:
+    """A run's metrics JSON; ScenarioError (one line) when missing or not a run's metrics."""
+    try:
+        m = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: file not found") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
+    except ValueError:
+        raise ScenarioError(f"{path}: not a metrics file (not JSON)") from None
+    if not isinstance(m, dict) or not isinstance(m.get("rmse"), dict) or "status" not in m:
+        raise ScenarioError(f"{path}: not a run's metrics file (no status and rmse)")
+    return m
+
+
+def arrays_path(json_path: Path, m: dict[str, Any]) -> Path:
+    """The run's .npz: the JSON's "arrays" entry when it exists, else the file beside the JSON."""
+    named = m.get("arrays")
+    if named and Path(named).exists():
+        return Path(named)
+    return json_path.with_suffix(".npz")
+
+
+def _labels(paths: Sequence[Path], metrics: Sequence[dict[str, Any]]) -> list[str]:
+    names = [str(m.get("scenario") or p.stem) for p, m in zip(paths, metrics, strict=True)]
+    if len(set(names)) == len(names):
+        return names
+    # The same scenario run twice (two output folders): tell them apart by folder.
+    return [f"{p.parent.name}/{p.stem}" for p in paths]
+
+
+def load_runs(
+    paths: Sequence[Path], *, with_arrays: bool = True, labels: Sequence[str] | None = None
+) -> list[ComparedRun]:
+    """Read every run first, so that a bad file stops compare before it writes anything."""
+    if not paths:
+        raise ScenarioError("compare: name at least one RUN.json")
+    metrics = [read_metrics(Path(p)) for p in paths]
+    if labels is not None and len(labels) != len(paths):
+        raise ScenarioError(f"compare: --labels gives {len(labels)} labels for {len(paths)} runs")
+    names = list(labels) if labels is not None else _labels([Path(p) for p in paths], metrics)
+    runs = []
+    for p, m, label in zip(paths, metrics, names, strict=True):
+        arrays = None
+        if with_arrays:
+            npz = arrays_path(Path(p), m)
+            if not npz.exists():
+                raise ScenarioError(f"{p}: its arrays file {npz} is missing")
+            try:
+                arrays = load_arrays(npz)
+            except (OSError, ValueError, KeyError) as exc:
+                raise ScenarioError(f"{npz}: not a run's arrays file ({exc})") from None
+        runs.append(ComparedRun(label, Path(p), m, arrays))
+    return runs
+
+
+def _num(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}" if math.isfinite(v) else "-"
+    return str(v)
+
+
+def position_rmse(m: dict[str, Any], key: str = "rmse") -> float | None:
+    """sqrt(rmse_x^2 + rmse_y^2): the RMS of the planar distance to the reference."""
+    d = m.get(key) or {}
+    x, y = d.get("x"), d.get("y")
+    if x is None or y is None:
+        return None
+    return math.hypot(float(x), float(y))
+
+
+def table_rows(
+    runs: Sequence[ComparedRun], metrics: Sequence[str] = DEFAULT_METRICS
+) -> list[tuple[str, ...]]:
+    """The table as rows of strings, the header first (one column per metric and state)."""
+    for key in metrics:
+        if key not in KNOWN_METRICS:
+            raise ScenarioError(
+                f"compare: unknown metric {key!r} (one of {', '.join(KNOWN_METRICS)})"
+            )
+    states: list[str] = []
+    for r in runs:
+        for s in r.metrics.get("rmse", {}):
+            if s not in states:
+                states.append(s)
+    short = {"rmse": "", "late_rmse": "late ", "max_abs_error": "max ", "estimation_rmse": "est "}
+    header = ("run", "controller", "status", "rmse xy", "late xy") + tuple(
+        f"{short[k]}{s}" for k in metrics for s in states
+    )
+    rows = [header]
+    for r in runs:
+        m = r.metrics
+        cells = [
+            r.label,
+            controller_name(m),
+            str(m.get("status")),
+            _num(position_rmse(m)),
+            _num(position_rmse(m, "late_rmse")),
+        ]
+        for k in metrics:
+            d = m.get(k) or {}
+            cells += [_num(d.get(s)) for s in states]
+        rows.append(tuple(cells))
+    return rows
+
+
+def format_table(rows: Sequence[tuple[str, ...]], *, markdown: bool = False) -> str:
+    """Aligned plain text, or a Markdown table (for docs)."""
+    if markdown:
+        head, *body = rows
+        lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+        lines += ["| " + " | ".join(r) + " |" for r in body]
+        return "\n".join(lines)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return "\n".join(
+        "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows
+    )
+
+
+def _same_reference(a: RunArrays, b: RunArrays) -> bool:
+    return a.x_ref.shape == b.x_ref.shape and bool(
+        np.allclose(a.x_ref[:, :2], b.x_ref[:, :2], atol=1e-9)
+    )
+
+
+def compare_figure(runs: Sequence[ComparedRun], *, title: str = "") -> Figure:
+    """Paths (left) over their references (grey), position error and heading error (right)."""
+    fig = Figure(figsize=FIGURE_IN, dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    grid = fig.add_gridspec(2, 2, width_ratios=(1.0, 1.25))
+    ax_path = fig.add_subplot(grid[:, 0])
+    ax_pos = fig.add_subplot(grid[0, 1])
+    ax_ang = fig.add_subplot(grid[1, 1], sharex=ax_pos)
+    drawn: list[RunArrays] = []
+    angle_name = ""
+    for i, r in enumerate(runs):
+        a = r.arrays
+        if a is None or len(a.t) == 0:
+            continue
+        color = f"C{i % 10}"
+        if not any(_same_reference(a, d) for d in drawn):
+            ax_path.plot(
+                a.x_ref[:, 0],
+                a.x_ref[:, 1],
+                color=REF_COLOR,
+                lw=2.5,
+                alpha=0.6,
+                label="reference" if not drawn else None,
+            )
+            drawn.append(a)
+        ax_path.plot(a.x[:, 0], a.x[:, 1], color=color, lw=1.1, label=r.label)
+        ax_path.plot(a.x[:1, 0], a.x[:1, 1], "o", color=color, ms=4)
+        e = tracking_errors(a)
+        ax_pos.plot(a.t, np.hypot(e[:, 0], e[:, 1]), color=color, lw=1.0, label=r.label)
+        idx = angle_indices(a)
+        if idx:
+            ax_ang.plot(a.t, e[:, idx[0]], color=color, lw=1.0)
+            angle_name = angle_name or a.state_names[idx[0]]
+    ax_path.set_aspect("equal", adjustable="datalim")
+    ax_path.set_xlabel("x [m]")
+    ax_path.set_ylabel("y [m]")
+    ax_path.legend(loc="best", fontsize="small")
+    ax_pos.set_ylabel("|p - p_ref| [m]")
+    ax_pos.set_yscale("log")
+    ax_ang.set_ylabel(f"e_{angle_name} [rad]" if angle_name else "angle error [rad]")
+    ax_ang.axhline(0.0, color="k", lw=0.5)
+    ax_ang.set_xlabel("t [s]")
+    for ax in (ax_path, ax_pos, ax_ang):
+        ax.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def compare(
+    paths: Sequence[Path],
+    *,
+    png: Path | None,
+    metrics: Sequence[str] = DEFAULT_METRICS,
+    labels: Sequence[str] | None = None,
+    markdown: bool = False,
+    title: str = "",
+) -> str:
+    """The table as text; writes the figure to `png` (None: no figure, arrays not read)."""
+    runs = load_runs(paths, with_arrays=png is not None, labels=labels)
+    text = format_table(table_rows(runs, metrics), markdown=markdown)
+    if png is not None:
+        from unimoto.harness.output.atomic import write_atomic
+
+        fig = compare_figure(runs, title=title)
+        png.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(png, lambda tmp: fig.savefig(tmp, dpi=DPI, format="png"))
+    return text

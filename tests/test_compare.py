@@ -1,0 +1,103 @@
+"""`unimoto compare`: the table's figures are the runs' own, the PNG overlays their arrays."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+from tests.helpers import cli
+from unimoto.harness.output.arrays import load_arrays, tracking_errors
+from unimoto.harness.output.compare import (
+    FIGURE_IN,
+    compare_figure,
+    format_table,
+    load_runs,
+    table_rows,
+)
+
+SHORT = """\
+vehicle: unicycle
+duration: 3.0
+seed: 0
+plant: {kind: model, timestep: 0.001}
+reference: {path: circle, speed: 1.0}
+initial_error: {x: 0.2, y: -0.1, theta: 0.1}
+controller: {kind: KIND, rate_hz: 100}
+"""
+
+
+@pytest.fixture(scope="module")
+def two_runs(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    d = tmp_path_factory.mktemp("compare")
+    paths = []
+    for kind in ("hinf", "lqr"):
+        scn = d / f"short_{kind}.yaml"
+        scn.write_text(SHORT.replace("KIND", kind))
+        res = cli("run", str(scn), "--out", str(d / "runs"), cwd=d)
+        assert res.returncode == 0, res.stderr
+        paths.append(d / "runs" / f"short_{kind}.json")
+    return paths
+
+
+def test_table_carries_each_runs_metrics(two_runs: list[Path]) -> None:
+    runs = load_runs(two_runs, with_arrays=False)
+    rows = table_rows(runs)
+    header, body = rows[0], rows[1:]
+    assert [r[0] for r in body] == ["short_hinf", "short_lqr"]
+    assert [r[1] for r in body] == ["hinf", "lqr"]
+    for row, path in zip(body, two_runs, strict=True):
+        m = json.loads(path.read_text())
+        cell = dict(zip(header, row, strict=True))
+        assert float(cell["rmse xy"]) == pytest.approx(
+            math.hypot(m["rmse"]["x"], m["rmse"]["y"]), rel=1e-3
+        )
+        for s in ("x", "y", "theta"):
+            assert float(cell[s]) == pytest.approx(m["rmse"][s], rel=1e-3)
+            assert float(cell[f"late {s}"]) == pytest.approx(m["late_rmse"][s], rel=1e-3)
+    md = format_table(rows, markdown=True).splitlines()
+    assert len(md) == 2 + len(body) and md[1].startswith("|---")
+
+
+def test_figure_plots_the_runs_errors(two_runs: list[Path]) -> None:
+    runs = load_runs(two_runs)
+    fig = compare_figure(runs)
+    ax_pos = fig.axes[1]
+    for line, path in zip(ax_pos.lines, two_runs, strict=True):
+        a = load_arrays(path.with_suffix(".npz"))
+        e = tracking_errors(a)
+        np.testing.assert_allclose(line.get_ydata(), np.hypot(e[:, 0], e[:, 1]), rtol=0, atol=0)
+
+
+def test_cli_writes_one_png(two_runs: list[Path], tmp_path: Path) -> None:
+    png = tmp_path / "side.png"
+    res = cli("compare", *map(str, two_runs), "--png", str(png), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "short_hinf" in res.stdout and "short_lqr" in res.stdout
+    h, w = imread(png).shape[:2]
+    assert (w, h) == (round(FIGURE_IN[0] * 100), round(FIGURE_IN[1] * 100))
+
+
+@pytest.mark.parametrize("bad", ["missing", "not_json", "not_metrics", "no_arrays"])
+def test_bad_run_file_exits_2_and_writes_nothing(
+    two_runs: list[Path], tmp_path: Path, bad: str
+) -> None:
+    target = tmp_path / f"{bad}.json"
+    if bad == "not_json":
+        target.write_text("{")
+    elif bad == "not_metrics":
+        target.write_text('{"a": 1}')
+    elif bad == "no_arrays":
+        m = json.loads(two_runs[0].read_text())
+        m["arrays"] = str(tmp_path / "gone.npz")
+        target.write_text(json.dumps(m))
+    png = tmp_path / "out" / "c.png"
+    res = cli("compare", str(two_runs[0]), str(target), "--png", str(png), cwd=tmp_path)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(tmp_path) in lines[0], res.stderr
+    assert not png.parent.exists()
