@@ -3,8 +3,9 @@
 For a recording: its entities with their row counts, the sim_time range, and the
 status and RMSE of the metrics document stored in it (/docs/metrics). For a
 metrics JSON: scenario, status, message, simulated time, RMSE, late RMSE,
-estimation RMSE and warnings. A missing or unreadable file raises ScenarioError
-("<path>: <what>"), which the command line maps to exit code 2.
+estimation RMSE and warnings. A missing or unreadable file, or a JSON that is not a
+metrics file (`read_metrics`), raises ScenarioError ("<path>: <what>"), which the
+command line maps to exit code 2.
 """
 
 from __future__ import annotations
@@ -49,14 +50,53 @@ def describe_metrics(m: dict[str, Any]) -> list[str]:
     return lines
 
 
-def _describe_json(path: Path) -> str:
+# What a run's metrics file holds, at least: key -> the JSON types it may have.
+_METRICS_KEYS: dict[str, tuple[type, ...]] = {"scenario": (str,), "status": (str,), "rmse": (dict,)}
+_OPTIONAL_KEYS: dict[str, tuple[type, ...]] = {
+    "message": (str,),
+    "sim_time_s": (int, float),
+    "wall_time_s": (int, float),
+    "late_rmse": (dict,),
+    "estimation_rmse": (dict,),
+    "warnings": (list,),
+    "arrays": (str,),
+    "recording": (str,),
+}
+
+
+def read_metrics(path: Path) -> dict[str, Any]:
+    """The metrics dict of a run's RUN.json; ScenarioError (one line) for anything else."""
+    path = Path(path)
     try:
-        m = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ScenarioError(f"{path}: not a readable metrics JSON ({exc})") from exc
+        m = json.loads(path.read_bytes().decode("utf-8"))
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: file not found") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: is a folder, not a metrics file") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
+    except (UnicodeDecodeError, ValueError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ScenarioError(f"{path}: not a metrics file (not JSON: {first})") from None
     if not isinstance(m, dict):
-        raise ScenarioError(f"{path}: not a metrics JSON (top level is not an object)")
-    return "\n".join([f"{path}", *describe_metrics(m)])
+        raise ScenarioError(
+            f"{path}: not a metrics file (the top level is a {type(m).__name__}, not an object)"
+        )
+    for key in _METRICS_KEYS:
+        if key not in m:
+            raise ScenarioError(f"{path}: not a metrics file (no {key!r})")
+    for key, types in {**_METRICS_KEYS, **_OPTIONAL_KEYS}.items():
+        v = m.get(key)
+        if key in m and (not isinstance(v, types) or isinstance(v, bool)):
+            raise ScenarioError(
+                f"{path}: not a metrics file ({key!r} is a {type(v).__name__}, "
+                f"expected {' or '.join(t.__name__ for t in types)})"
+            )
+    return m
+
+
+def _describe_json(path: Path) -> str:
+    return "\n".join([f"{path}", *describe_metrics(read_metrics(path))])
 
 
 def _describe_rrd(path: Path) -> str:
