@@ -4,31 +4,53 @@ Every key is documented here; an unknown key, a wrong type or an out-of-range
 value is a `ScenarioError` whose one-line message names the file and the field.
 `--set dotted.key=value` overrides are parsed as YAML and applied to the raw
 tree before validation, so they are validated exactly like the file.
+
+The YAML is read strictly (`parse_yaml`): one document that is a mapping, UTF-8, no
+duplicate key at any level, nesting at most MAX_DEPTH deep. Every number must be
+finite. Time is exact: the control period is a whole number of physics steps and the
+duration a whole number of control periods, so the plant simulates exactly `duration`.
+The name is a safe file stem: the outputs are NAME.rrd / .npz / .json inside --out.
 """
 
 from __future__ import annotations
 
 import math
+import re
+import unicodedata
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
     Field,
     ValidationError,
+    field_validator,
     model_validator,
 )
 
+from unimoto.harness.references.paths import PATHS
 from unimoto.models import motorcycle, unicycle
 from unimoto.models.errors import ScenarioError
 
-UNICYCLE_PATHS = ("circle", "eight", "curve", "parking", "waypoints")
-MOTORCYCLE_PATHS = ("lane_change", "circle", "slalom", "overtake", "waypoints")
 STATE_NAMES = {"unicycle": unicycle.STATE_NAMES, "motorcycle": motorcycle.STATE_NAMES}
 INPUT_NAMES = {"unicycle": unicycle.INPUT_NAMES, "motorcycle": motorcycle.INPUT_NAMES}
+
+
+# Nesting depth of a scenario document (the schema needs 4: waypoints in reference).
+MAX_DEPTH = 16
+# Nodes of a document after its aliases are expanded.
+MAX_NODES = 100_000
+# Characters of a run name: NAME.json and its temporary name fit a 255-byte file name.
+MAX_NAME = 200
+# Physics steps per control step: a signal is handled between control steps, so this
+# bounds how long a run can take to stop (10 000 MuJoCo steps take about 0.1 s).
+MAX_PHYSICS_STEPS_PER_CONTROL = 10_000
+# Relative slack of the whole-number checks of time (float rounding of 0.01 / 0.001).
+_EXACT = 1e-9
 
 
 def _not_bool(v: Any) -> Any:
@@ -38,8 +60,45 @@ def _not_bool(v: Any) -> Any:
     return v
 
 
-Num = Annotated[float, BeforeValidator(_not_bool)]
+def _finite(v: Any) -> Any:
+    """A number (or numeric text) that is NaN, infinite or beyond float range is refused."""
+    v = _not_bool(v)
+    if isinstance(v, int | float | str):
+        try:
+            f = float(v)
+        except (ValueError, OverflowError):
+            if isinstance(v, str):
+                return v  # not a number at all: pydantic says so
+            raise ValueError("must be finite") from None
+        if not math.isfinite(f):
+            raise ValueError("must be finite")
+    return v
+
+
+# Every float of the scenario: finite, never a boolean.
+Num = Annotated[float, BeforeValidator(_finite)]
 Int = Annotated[int, BeforeValidator(_not_bool)]
+
+
+def check_stem(name: str) -> str:
+    """`name` if it is a safe file stem, else ValueError saying why.
+
+    Refused: empty, longer than MAX_NAME characters (or UTF-8 bytes), a path separator
+    (/ or \\), a leading '.' (hidden files, '.' and '..'), control or format characters.
+    """
+    if not name:
+        raise ValueError("empty (a run name is the outputs' file stem)")
+    if len(name) > MAX_NAME or len(name.encode("utf-8", "surrogatepass")) > MAX_NAME:
+        raise ValueError(f"longer than {MAX_NAME} characters (a run name is a file stem)")
+    for ch in ("/", "\\"):
+        if ch in name:
+            raise ValueError(f"{name!r} holds a path separator {ch!r} (a run name is a file stem)")
+    if name.startswith("."):
+        raise ValueError(f"{name!r} starts with '.' (a run name is a file stem)")
+    bad = [c for c in name if unicodedata.category(c) in ("Cc", "Cf", "Cs")]
+    if bad:
+        raise ValueError(f"{name!r} holds a control character {bad[0]!r}")
+    return name
 
 
 class _Strict(BaseModel):
@@ -83,10 +142,40 @@ class ReferenceConfig(_Strict):
         return self
 
 
+# "package.module:attribute[.attribute]": Python identifiers joined by dots, one colon.
+_DOTTED = r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*"
+PLUGIN_FACTORY = re.compile(rf"{_DOTTED}:{_DOTTED}")
+
+
+def _factory_syntax(v: str) -> str:
+    if not PLUGIN_FACTORY.fullmatch(v):
+        raise ValueError(f"{v!r} is not of the form 'package.module:attribute'")
+    return v
+
+
+PluginFactory = Annotated[str, AfterValidator(_factory_syntax)]
+
+
+def _check_plugin_keys(role: str, kind: str, factory: str | None, params: dict[str, Any]) -> None:
+    """factory with kind plugin and only then; params only with a factory."""
+    if kind == "plugin" and factory is None:
+        raise ValueError(f"{role}.kind plugin needs {role}.factory ('package.module:attribute')")
+    if kind != "plugin" and factory is not None:
+        raise ValueError(f"{role}.factory is for {role}.kind plugin, not {kind}")
+    if kind != "plugin" and params:
+        raise ValueError(f"{role}.params is for {role}.kind plugin, not {kind}")
+
+
 class ControllerConfig(_Strict):
-    kind: Literal["hinf", "flatness", "lqr", "none"] = "hinf"
+    kind: Literal["hinf", "flatness", "lqr", "none", "plugin"] = "hinf"
     """hinf: nonlinear H-infinity (Sect. 7.2.4); flatness: Sect. 7.3.2; lqr: rho -> infinity;
-    none: no feedback, inputs held at the reference's feedforward."""
+    none: no feedback, inputs held at the reference's feedforward; plugin: the object that
+    `factory` returns (unimoto.harness.plugins)."""
+    factory: PluginFactory | None = None
+    """With kind plugin: "package.module:attribute", a callable importable where the run
+    runs, called with a ControllerContext (unimoto.harness.plugins)."""
+    params: dict[str, Any] = Field(default_factory=dict)
+    """With kind plugin: free-form parameters handed to the factory (ctx.params)."""
     rate_hz: Num = Field(100.0, gt=0.0, le=10000.0)
     r: Num = Field(0.1, gt=0.0)
     """Input weight r of eq. 7.15."""
@@ -114,6 +203,7 @@ class ControllerConfig(_Strict):
 
     @model_validator(mode="after")
     def _check(self) -> ControllerConfig:
+        _check_plugin_keys("controller", self.kind, self.factory, self.params)
         if self.q is not None and any(not (v > 0.0 and math.isfinite(v)) for v in self.q):
             raise ValueError("controller.q entries must be positive and finite")
         if any(p >= 0.0 for p in self.poles):
@@ -122,8 +212,12 @@ class ControllerConfig(_Strict):
 
 
 class EstimatorConfig(_Strict):
-    kind: Literal["none", "ekf", "dkf", "hinf", "ukf"] = "none"
-    """none: the controller sees the true state."""
+    kind: Literal["none", "ekf", "dkf", "hinf", "ukf", "plugin"] = "none"
+    """none: the controller sees the true state; plugin: the object that `factory` returns."""
+    factory: PluginFactory | None = None
+    """With kind plugin: "package.module:attribute", called with an EstimatorContext."""
+    params: dict[str, Any] = Field(default_factory=dict)
+    """With kind plugin: free-form parameters handed to the factory (ctx.params)."""
     measure: list[str] = Field(default_factory=lambda: ["x", "y"])
     """Measured channels, by the model's state names; on the unicycle also its inputs:
     v (wheel odometry) and omega (yaw-rate gyro), used in the estimator's prediction."""
@@ -143,6 +237,7 @@ class EstimatorConfig(_Strict):
 
     @model_validator(mode="after")
     def _check(self) -> EstimatorConfig:
+        _check_plugin_keys("estimator", self.kind, self.factory, self.params)
         if len(self.noise_std) != len(self.measure):
             raise ValueError(
                 f"estimator.noise_std has {len(self.noise_std)} entries "
@@ -172,7 +267,8 @@ class DisturbanceConfig(_Strict):
 
 class Scenario(_Strict):
     name: str | None = None
-    """Run name (output file stem); None: the file's stem."""
+    """Run name: the outputs' file stem (at most MAX_NAME characters, no path separator,
+    no leading '.', no control characters); None: the file's stem."""
     vehicle: Literal["unicycle", "motorcycle"] = "unicycle"
     duration: Num = Field(40.0, gt=0.0, le=3600.0)
     """Simulated seconds."""
@@ -186,10 +282,20 @@ class Scenario(_Strict):
     estimator: EstimatorConfig = EstimatorConfig()
     disturbance: DisturbanceConfig = DisturbanceConfig()
 
+    @field_validator("name")
+    @classmethod
+    def _stem(cls, v: str | None) -> str | None:
+        return None if v is None else check_stem(v)
+
+    @model_validator(mode="after")
+    def _exact_time(self) -> Scenario:
+        check_time(self.duration, self.controller.rate_hz, self.plant.timestep)
+        return self
+
     @model_validator(mode="after")
     def _cross_check(self) -> Scenario:
         names = STATE_NAMES[self.vehicle]
-        paths = UNICYCLE_PATHS if self.vehicle == "unicycle" else MOTORCYCLE_PATHS
+        paths = PATHS[self.vehicle]
         if self.reference.path not in paths:
             raise ValueError(
                 f"reference.path {self.reference.path!r} is not a {self.vehicle} path "
@@ -243,16 +349,57 @@ class Scenario(_Strict):
                 )
         if self.estimator.kind == "dkf" and self.vehicle != "unicycle":
             raise ValueError("estimator.kind dkf is defined for the unicycle only")
-        steps = self.duration * self.controller.rate_hz
-        if steps > 2_000_000:
-            raise ValueError("duration * controller.rate_hz exceeds 2e6 control steps")
-        if 1.0 / self.controller.rate_hz < self.plant.timestep * (1 - 1e-9):
-            raise ValueError("controller.rate_hz is faster than the physics step plant.timestep")
         return self
 
     @property
     def state_names(self) -> tuple[str, ...]:
         return STATE_NAMES[self.vehicle]
+
+
+def _whole(ratio: float) -> int | None:
+    """round(ratio) when ratio is a whole number >= 1 (to float rounding), else None."""
+    n = round(ratio)
+    return n if n >= 1 and abs(ratio - n) <= _EXACT * ratio else None
+
+
+def check_time(duration: float, rate_hz: float, timestep: float) -> tuple[int, int]:
+    """(control steps, physics steps per control step), or ValueError when time is not exact.
+
+    The plants run a whole number of physics steps per control step and the loop a whole
+    number of control steps, so the simulated time equals `duration` only when
+    1 / rate_hz = n * timestep and duration = N / rate_hz for whole n, N.
+    """
+    period = 1.0 / rate_hz
+    per_step = period / timestep
+    n = _whole(per_step)
+    if per_step < 1.0 - _EXACT:
+        raise ValueError(
+            f"controller.rate_hz {rate_hz:g} is faster than the physics step "
+            f"plant.timestep {timestep:g} s"
+        )
+    if n is None:
+        lo = max(1, math.floor(per_step))
+        raise ValueError(
+            f"controller.rate_hz {rate_hz:g} and plant.timestep {timestep:g} s: the control "
+            f"period is {per_step:.6g} physics steps, not a whole number (rate_hz = "
+            f"1 / (n * timestep), e.g. {1.0 / (lo * timestep):.6g} or "
+            f"{1.0 / ((lo + 1) * timestep):.6g})"
+        )
+    if n > MAX_PHYSICS_STEPS_PER_CONTROL:
+        raise ValueError(
+            f"controller.rate_hz {rate_hz:g} and plant.timestep {timestep:g} s: {n} physics "
+            f"steps per control step, more than {MAX_PHYSICS_STEPS_PER_CONTROL}"
+        )
+    periods = duration * rate_hz
+    if periods > 2_000_000:
+        raise ValueError("duration * controller.rate_hz exceeds 2e6 control steps")
+    steps = _whole(periods)
+    if steps is None:
+        raise ValueError(
+            f"duration {duration:g} s is not a whole number of control periods "
+            f"({period:g} s at controller.rate_hz {rate_hz:g}): {periods:.6g} periods"
+        )
+    return steps, n
 
 
 def _fmt_loc(loc: tuple[Any, ...]) -> str:
@@ -270,6 +417,94 @@ def _one_line(err: ValidationError) -> str:
     return f"{loc}: {msg}{tail}" if loc else f"{msg}{tail}"
 
 
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader; documents are checked by `parse_yaml` before construction."""
+
+
+class _Refused(Exception):
+    """A YAML document that parses but is not acceptable (the message says why)."""
+
+
+def _check_events(text: str) -> None:
+    """Nesting depth from the event stream (the composer recurses; this does not)."""
+    depth = 0
+    for event in yaml.parse(text, Loader=_Loader):
+        if isinstance(event, yaml.CollectionStartEvent):
+            depth += 1
+            if depth > MAX_DEPTH:
+                line = event.start_mark.line + 1 if event.start_mark else 0
+                raise _Refused(f"nested more than {MAX_DEPTH} levels deep at line {line}")
+        elif isinstance(event, yaml.CollectionEndEvent):
+            depth -= 1
+
+
+def _key_name(node: yaml.Node) -> str:
+    return str(node.value) if isinstance(node, yaml.ScalarNode) else f"<{node.tag}>"
+
+
+def _check_nodes(root: yaml.Node) -> None:
+    """Duplicate keys (with their dotted path) and the expanded size (aliases included)."""
+    size: dict[int, int] = {}
+    open_: set[int] = set()
+
+    def walk(node: yaml.Node, where: str) -> int:
+        if id(node) in size:  # an alias: counted at its full size again, checked once
+            return size[id(node)]
+        if id(node) in open_:
+            raise _Refused(f"{where or 'the document'}: an alias refers to its own parent")
+        open_.add(id(node))
+        total = 1
+        if isinstance(node, yaml.MappingNode):
+            seen: set[tuple[str, str]] = set()
+            for key, value in node.value:
+                if key.tag == "tag:yaml.org,2002:merge":
+                    total += walk(value, where)
+                    continue
+                name = _key_name(key)
+                path = f"{where}.{name}" if where else name
+                if isinstance(key, yaml.ScalarNode):
+                    if (key.tag, key.value) in seen:
+                        line = key.start_mark.line + 1
+                        raise _Refused(f"{path}: duplicate key (line {line})")
+                    seen.add((key.tag, key.value))
+                total += walk(key, where) + walk(value, path)
+        elif isinstance(node, yaml.SequenceNode):
+            for i, item in enumerate(node.value):
+                total += walk(item, f"{where}.{i}" if where else str(i))
+        size[id(node)] = total
+        if total > MAX_NODES:
+            raise _Refused(f"more than {MAX_NODES} values (after expanding aliases)")
+        return total
+
+    walk(root, "")
+
+
+def parse_yaml(text: str) -> Any:
+    """One YAML document, read strictly; raises _Refused or yaml.YAMLError.
+
+    Refused: more than one document, nesting deeper than MAX_DEPTH, a key given twice in
+    one mapping (at any level), more than MAX_NODES values once aliases are expanded.
+    An empty document (or only comments) is None.
+    """
+    _check_events(text)
+    loader = _Loader(text)
+    try:
+        root = loader.get_single_node()
+        if root is None:
+            return None
+        _check_nodes(root)
+        return loader.construct_document(root)
+    finally:
+        loader.dispose()
+
+
+def _yaml_error(exc: yaml.YAMLError) -> str:
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None)
+    where = f" at line {mark.line + 1}" if mark is not None else ""
+    return f"not valid YAML{where}" + (f" ({problem})" if problem else "")
+
+
 def parse_override(text: str) -> tuple[list[str], Any]:
     """'controller.rho=20' -> (['controller', 'rho'], 20); the value is parsed as YAML."""
     if "=" not in text:
@@ -279,9 +514,11 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     if not all(parts):
         raise ScenarioError(f"--set {text!r}: empty key")
     try:
-        value = yaml.safe_load(raw)
+        value = parse_yaml(raw)
     except yaml.YAMLError as exc:
-        raise ScenarioError(f"--set {key}: value is not valid YAML ({exc})") from None
+        raise ScenarioError(f"--set {key}: value is {_yaml_error(exc)}") from None
+    except _Refused as exc:
+        raise ScenarioError(f"--set {key}: value refused: {exc}") from None
     return parts, value
 
 
@@ -314,21 +551,29 @@ def validate(raw: Any, *, source: str) -> Scenario:
 
 
 def read_raw(path: Path) -> dict[str, Any]:
-    """The raw YAML tree of a scenario file."""
+    """The raw YAML tree of a scenario file (strict: see `parse_yaml`)."""
     try:
-        text = path.read_text()
+        data = path.read_bytes()
     except FileNotFoundError:
         raise ScenarioError(f"{path}: file not found") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: is a folder, not a scenario file") from None
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
     try:
-        raw = yaml.safe_load(text)
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            f"{path}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})"
+        ) from None
+    try:
+        raw = parse_yaml(text)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ScenarioError(f"{path}: not valid YAML{where}") from None
+        raise ScenarioError(f"{path}: {_yaml_error(exc)}") from None
+    except _Refused as exc:
+        raise ScenarioError(f"{path}: {exc}") from None
     if raw is None:
-        raw = {}
+        raise ScenarioError(f"{path}: the file holds no scenario (empty, comments or null)")
     if not isinstance(raw, dict):
         raise ScenarioError(f"{path}: the scenario must be a YAML mapping")
     return raw
@@ -340,7 +585,11 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     raw = apply_overrides(read_raw(path), overrides or [])
     scn = validate(raw, source=str(path))
     if scn.name is None:
-        scn = scn.model_copy(update={"name": path.stem})
+        try:
+            stem = check_stem(path.stem)
+        except ValueError as exc:
+            raise ScenarioError(f"{path}: name (the file's stem): {exc}") from None
+        scn = scn.model_copy(update={"name": stem})
     return scn
 
 
