@@ -22,6 +22,11 @@ baseline entry. A figure above its hand-set ceiling fails whatever the baseline 
 ceiling holds a claim (for example the seed's Table 7.3) that a slow drift of the baseline,
 each step within rtol, must not wear away. Only `--update` rewrites the file (keeping
 hand-set tolerances, compare and ceilings).
+
+A scenario that cannot be loaded or built has status `error`: that is a regression
+whatever the baseline says, a baseline entry whose status is `error` is one too, and
+`--update` refuses to write while any scenario has it (the file stays byte-identical).
+Two scenario files whose runs share a name (and so their output files) are an error.
 """
 
 from __future__ import annotations
@@ -34,8 +39,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from unimoto.harness.batch.workers import process_pool
+from unimoto.harness.batch.workers import process_pool, worker_plants
 from unimoto.harness.output.atomic import write_text_atomic
+from unimoto.harness.plants.cache import PlantCache
 from unimoto.models.errors import ScenarioError
 
 DEFAULT_RTOL = 0.10
@@ -56,14 +62,65 @@ def find_scenarios(paths: Iterable[Path]) -> list[Path]:
     return found
 
 
-def run_one(path: str, out_dir: str) -> dict[str, Any]:
-    """Run one scenario file (in a worker process); never raises for a bad scenario."""
+def check_jobs(jobs: int) -> int:
+    """`jobs` if it is at least 1, else ScenarioError."""
+    if jobs < 1:
+        raise ScenarioError(f"--jobs {jobs}: must be at least 1")
+    return jobs
+
+
+def run_names(files: list[Path]) -> tuple[dict[Path, str], dict[Path, str]]:
+    """(each file's run name, the load error of each file that does not load).
+
+    The run name is the file's `name:`, else its stem (a file that does not load keeps its
+    stem). Two files with one run name are a ScenarioError: they would write the same files.
+    """
+    from unimoto.harness.scenario import load
+
+    names: dict[Path, str] = {}
+    errors: dict[Path, str] = {}
+    for f in files:
+        try:
+            names[f] = load(f).name or f.stem
+        except ScenarioError as exc:
+            names[f], errors[f] = f.stem, str(exc)
+    first: dict[str, Path] = {}
+    for f, name in names.items():
+        if name in first:
+            raise ScenarioError(
+                f"{f}: its run name {name!r} is also that of {first[name]} "
+                "(each scenario of a suite needs its own name: its output files)"
+            )
+        first[name] = f
+    return names, errors
+
+
+def refuse_update(results: dict[str, dict[str, Any]], baseline: Path) -> None:
+    """ScenarioError when a scenario could not run (status error): the baseline stays as it is.
+
+    Called before the runs with the load errors, and after them with every result (a
+    scenario that loads may still fail to build).
+    """
+    failed = sorted(n for n, m in results.items() if m.get("status") == "error")
+    if failed:
+        first = results[failed[0]].get("message", "")
+        raise ScenarioError(
+            f"{baseline}: not updated: {len(failed)} scenario"
+            f"{' could' if len(failed) == 1 else 's could'} not be loaded or built "
+            f"({', '.join(failed)}); first: {first}"
+        )
+
+
+def run_one(path: str, out_dir: str, plants: PlantCache | None = None) -> dict[str, Any]:
+    """Run one scenario file (here, or in a worker process, which keeps its own plants);
+    never raises for a bad scenario."""
     from unimoto.harness.run import run
     from unimoto.harness.scenario import load
 
     try:
         scn = load(path)
-        return run(scenario=scn, out_dir=Path(out_dir), source=path).metrics
+        plants = plants if plants is not None else worker_plants()
+        return run(scenario=scn, out_dir=Path(out_dir), source=path, plants=plants).metrics
     except ScenarioError as exc:
         return {"scenario": Path(path).stem, "status": "error", "message": str(exc)}
 
@@ -71,13 +128,16 @@ def run_one(path: str, out_dir: str) -> dict[str, Any]:
 @dataclass(frozen=True)
 class Finding:
     scenario: str
-    kind: str  # "rmse" | "estimation_rmse" | "ceiling" | "status" | "missing"
+    kind: str  # "rmse" | "estimation_rmse" | "ceiling" | "status" | "missing" | "error"
     key: str
     value: float | str | None
     baseline: float | str | None
     limit: float | None
 
     def line(self) -> str:
+        if self.kind == "error":
+            where = "the run" if self.value == "error" else "the baseline entry"
+            return f"{self.scenario}: {where} has status error (a failure, never a result)"
         if self.kind == "status":
             return f"{self.scenario}: status {self.value} (baseline {self.baseline})"
         if self.kind == "missing":
@@ -114,6 +174,11 @@ def compare(results: dict[str, dict[str, Any]], base: dict[str, Any]) -> list[Fi
     entries = base.get("scenarios", {})
     for name, m in sorted(results.items()):
         entry = entries.get(name)
+        if m.get("status") == "error" or (entry or {}).get("status") == "error":
+            findings.append(
+                Finding(name, "error", "", m.get("status"), (entry or {}).get("status"), None)
+            )
+            continue
         if entry is None:
             findings.append(Finding(name, "missing", "", None, None, None))
             continue
@@ -212,10 +277,17 @@ def run_suite(
     out_dir: Path,
     progress: bool,
 ) -> int:
+    check_jobs(jobs)
     files = find_scenarios(paths)
     if not files:
         raise ScenarioError(f"{', '.join(map(str, paths))}: no scenario files found")
+    names, load_errors = run_names(files)
     base = read_baseline(baseline, required=not update)
+    if update:
+        refuse_update(
+            {names[f]: {"status": "error", "message": e} for f, e in load_errors.items()},
+            baseline,
+        )
     results: dict[str, dict[str, Any]] = {}
     bar = None
     if progress:
@@ -225,23 +297,23 @@ def run_suite(
 
         bar = tqdm(total=len(files), unit="scenario", leave=False)
     if jobs <= 1:
+        plants = PlantCache()
         for f in files:
-            m = run_one(str(f), str(out_dir))
-            results[m["scenario"]] = m
+            results[names[f]] = run_one(str(f), str(out_dir), plants)
             if bar is not None:
                 bar.update(1)
     else:
         with process_pool(jobs) as pool:
-            futures = [pool.submit(run_one, str(f), str(out_dir)) for f in files]
+            futures = {pool.submit(run_one, str(f), str(out_dir)): f for f in files}
             for fut in as_completed(futures):
-                m = fut.result()
-                results[m["scenario"]] = m
+                results[names[futures[fut]]] = fut.result()
                 if bar is not None:
                     bar.update(1)
     if bar is not None:
         bar.close()
     print_table(results, base)
     if update:
+        refuse_update(results, baseline)
         new = updated_baseline(results, base)
         write_text_atomic(baseline, json.dumps(new, indent=2, sort_keys=False) + "\n")
         print(f"baseline written: {baseline} ({len(results)} scenarios)")
