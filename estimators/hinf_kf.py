@@ -57,7 +57,7 @@ def hinf_condition(
 def refuse_theta(theta: float, smallest: float, where: str) -> EstimatorError:
     return EstimatorError(
         f"H-infinity Kalman filter: theta={theta:g} is too large ({where}): "
-        f"P^-^-1 - theta W + C'R^-1 C is not positive definite "
+        f"inv(P^-) - theta W + C' inv(R) C is not positive definite "
         f"(smallest eigenvalue {smallest:.3g}); lower theta"
     )
 
