@@ -177,7 +177,7 @@ class HinfController:
         if self.u_min is not None or self.u_max is not None:
             u = np.clip(u, self.u_min, self.u_max)
         self._u_prev = u
-        self._info = StepInfo(rho_used=rho_used, feasible=feasible, solve_us=us)
+        self._info = StepInfo(rho_used=rho_used, feasible=feasible, solve_us=us, P=P, A=A, B=B)
         return u
 
     def _solve(self, A: FloatArray, B: FloatArray) -> tuple[FloatArray, float, bool]:
