@@ -19,7 +19,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 from filterpy.kalman import predict as kf_predict
 from filterpy.kalman import update as kf_update
 
-from unimoto.models.base import FloatArray, Model, wrap_angle
+from unimoto.models.base import FloatArray, Model, rk4_step, wrap_angle
 from unimoto.models.belief import Belief
 from unimoto.models.errors import EstimatorError
 
@@ -123,11 +123,7 @@ def propagate(
     x = np.asarray(x, dtype=np.float64)
     u = np.asarray(u, dtype=np.float64)
     for _ in range(steps):
-        k1 = model.f(x, u)
-        k2 = model.f(x + 0.5 * h * k1, u)
-        k3 = model.f(x + 0.5 * h * k2, u)
-        k4 = model.f(x + h * k3, u)
-        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        x = rk4_step(model.f, x, u, h)
     return x
 
 

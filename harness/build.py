@@ -13,7 +13,9 @@ import numpy as np
 
 from unimoto.controllers.base import Controller, StepInfo
 from unimoto.estimators.base import Estimator
-from unimoto.harness.plants.model import ModelPlant, Plant
+from unimoto.harness.plants.base import Plant
+from unimoto.harness.plants.cache import PlantCache
+from unimoto.harness.plants.model import ModelPlant
 from unimoto.harness.scenario import Scenario
 from unimoto.harness.sensors import Sensors
 from unimoto.models.base import FloatArray, Model, Reference
@@ -52,14 +54,11 @@ class FeedforwardOnly:
         return np.asarray(ref.input(t), dtype=np.float64)
 
 
-# A plant is expensive to build (MJCF compile); sweeps and suites reuse one per
-# configuration within a process. Keys hold only what changes the compiled model.
-_PLANT_CACHE: dict[tuple[object, ...], Plant] = {}
-
-
-def build_plant(scn: Scenario) -> Plant:
-    """The true plant. MuJoCo plants are cached per process and reset by the loop."""
+def build_plant(scn: Scenario, plants: PlantCache | None = None) -> Plant:
+    """The true plant. MuJoCo plants come from `plants` when given (built there on first
+    use); keys hold only what changes the compiled model."""
     pc = scn.plant
+    plants = plants if plants is not None else PlantCache()
     match (scn.vehicle, pc.kind):
         case ("unicycle", "model"):
             from unimoto.models.unicycle import unicycle_model
@@ -70,36 +69,28 @@ def build_plant(scn: Scenario) -> Plant:
 
             return ModelPlant(motorcycle_model(MotorcycleParams()), timestep=pc.timestep)
         case ("unicycle", "mujoco"):
-            key: tuple[object, ...] = ("unicycle", pc.timestep, pc.mass_scale)
-            if key not in _PLANT_CACHE:
-                from unimoto.harness.plants.unicycle import MujocoUnicyclePlant
+            from unimoto.harness.plants.unicycle import MujocoUnicyclePlant
 
-                _PLANT_CACHE[key] = MujocoUnicyclePlant(
-                    timestep=pc.timestep, mass_scale=pc.mass_scale
-                )
-            return _PLANT_CACHE[key]
-        case ("motorcycle", "mujoco"):
-            key = (
-                "motorcycle",
-                pc.timestep,
-                pc.mass_scale,
-                pc.trail,
-                pc.head_angle,
-                pc.payload_kg,
-                tuple(pc.payload_pos),
+            return plants.get(
+                ("unicycle", pc.timestep, pc.mass_scale),
+                lambda: MujocoUnicyclePlant(timestep=pc.timestep, mass_scale=pc.mass_scale),
             )
-            if key not in _PLANT_CACHE:
-                from unimoto.harness.plants.motorcycle import MujocoMotorcyclePlant
+        case ("motorcycle", "mujoco"):
+            from unimoto.harness.plants.motorcycle import MujocoMotorcyclePlant
 
-                _PLANT_CACHE[key] = MujocoMotorcyclePlant(
+            pos = (pc.payload_pos[0], pc.payload_pos[1], pc.payload_pos[2])
+            return plants.get(
+                ("motorcycle", pc.timestep, pc.mass_scale, pc.trail, pc.head_angle,
+                 pc.payload_kg, pos),
+                lambda: MujocoMotorcyclePlant(
                     timestep=pc.timestep,
                     mass_scale=pc.mass_scale,
                     trail=pc.trail,
                     head_angle=pc.head_angle,
                     payload_kg=pc.payload_kg,
-                    payload_pos=(pc.payload_pos[0], pc.payload_pos[1], pc.payload_pos[2]),
-                )
-            return _PLANT_CACHE[key]
+                    payload_pos=pos,
+                ),
+            )  # fmt: skip
     raise AssertionError(f"unhandled plant {scn.vehicle}/{pc.kind}")
 
 
@@ -195,8 +186,9 @@ def build_estimator(scn: Scenario, model: Model, sensors: Sensors) -> Estimator 
     raise AssertionError(f"unhandled estimator {ec.kind}")
 
 
-def build(scn: Scenario) -> Setup:
-    plant = build_plant(scn)
+def build(scn: Scenario, plants: PlantCache | None = None) -> Setup:
+    """Everything one run of `scn` needs; MuJoCo plants come from `plants` when given."""
+    plant = build_plant(scn, plants)
     params = getattr(plant, "params", None) if scn.vehicle == "motorcycle" else None
     if params is not None and scn.controller.model_terms:
         from unimoto.harness.plants.motorcycle import MujocoMotorcyclePlant

@@ -22,6 +22,17 @@ def wrap_angle(a: FloatArray | float) -> FloatArray:
     return np.asarray((np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi, dtype=np.float64)
 
 
+def rk4_step(
+    f: Callable[[FloatArray, FloatArray], FloatArray], x: FloatArray, u: FloatArray, h: float
+) -> FloatArray:
+    """One classical Runge-Kutta step of x_dot = f(x, u) over h [s] with u held."""
+    k1 = f(x, u)
+    k2 = f(x + 0.5 * h * k1, u)
+    k3 = f(x + 0.5 * h * k2, u)
+    k4 = f(x + h * k3, u)
+    return np.asarray(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+
+
 @dataclass(frozen=True)
 class Model:
     """A continuous-time model x_dot = f(x, u) with analytic Jacobians.

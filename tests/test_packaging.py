@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import venv
@@ -17,9 +18,13 @@ from tests.helpers import ROOT
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
+    # A copy of the tree, so that the build leaves nothing in the checkout.
+    src = out / "src"
+    skip = shutil.ignore_patterns(".git", "build", "runs", "*.egg-info", "__pycache__", ".*cache")
+    shutil.copytree(ROOT, src, ignore=skip)
     res = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q",
-         "-w", str(out), str(ROOT)],
+         "-w", str(out), str(src)],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert res.returncode == 0, res.stderr[-2000:]
@@ -41,6 +46,13 @@ def test_wheel_holds_one_top_level_package_and_its_data(wheel: Path) -> None:
         "unimoto/py.typed",
     ):
         assert data in names
+    # Every package folder of the source is in the wheel (pyproject.toml lists them by hand).
+    folders = {"api": "unimoto", "models": "unimoto/models", "controllers": "unimoto/controllers",
+               "estimators": "unimoto/estimators", "harness": "unimoto/harness"}  # fmt: skip
+    for folder, pkg in folders.items():
+        for init in (ROOT / folder).rglob("__init__.py"):
+            rel = init.relative_to(ROOT / folder).as_posix()
+            assert f"{pkg}/{rel}" in names, f"{folder}/{rel} is not in the wheel"
     shipped = {Path(n).stem for n in names if n.startswith("unimoto/scenarios/") and
                n.endswith(".yaml") and n.count("/") == 2}  # fmt: skip
     assert shipped == {p.stem for p in (ROOT / "scenarios").glob("*.yaml")}

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from unimoto.harness.plants.model import ModelPlant, rk4_step
+from unimoto.harness.plants.base import PlantFailure
+from unimoto.harness.plants.model import ModelPlant
+from unimoto.models.base import rk4_step
 from unimoto.models.unicycle import unicycle_model
 
 V, OMEGA = 1.0, 0.5  # [m/s], [rad/s]
@@ -60,7 +62,7 @@ def test_advance_splits_an_uneven_duration_into_equal_steps() -> None:
     plant.advance(u, 0.01)  # round(0.01 / 0.004) = 2 steps of 5 ms
     x = x0.copy()
     for _ in range(2):
-        x = rk4_step(model, x, u, 0.005)
+        x = rk4_step(model.f, x, u, 0.005)
     assert np.array_equal(plant.state(), x)
 
 
@@ -78,4 +80,4 @@ def test_reset_restarts_the_clock_and_the_state() -> None:
 def test_failure_on_non_finite_state() -> None:
     plant = ModelPlant(unicycle_model(), timestep=0.01)
     plant.reset(np.array([0.0, np.nan, 0.0]), np.zeros(2))
-    assert plant.failure() == "state is not finite"
+    assert plant.failure() == PlantFailure("diverged", "state is not finite")

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from unimoto.harness.plants.base import PlantFailure
 from unimoto.harness.plants.motorcycle import MujocoMotorcyclePlant, ground_contact
 from unimoto.models.motorcycle import MotorcycleParams, lean_for_turn
 
@@ -47,8 +48,9 @@ def test_params_measured_from_the_compiled_model(plant: MujocoMotorcyclePlant) -
 def test_open_loop_roll_kick_falls(plant: MujocoMotorcyclePlant) -> None:
     """5 m/s, steering held (u = 0), roll-rate kick 0.05 rad/s: the bike falls over."""
     t, x = _run(plant, [0, 0, 0, 0, 0.05, 5.0, 0], [0, 0], 5.0)
-    msg = plant.failure()
-    assert msg is not None and msg.startswith("roll +") and msg.endswith("rad exceeds 1 rad")
+    why = plant.failure()
+    assert why is not None and why.status == "fell"
+    assert why.reason.startswith("roll +") and why.reason.endswith("rad exceeds 1 rad")
     assert 0.5 < t[-1] < 3.0  # measured: 1.30 s
     assert np.all(np.abs(x[:-1, 3]) <= 1.0)
     # Roll grows at about sqrt(g/h), a little slower (the frame's own roll inertia).
@@ -241,16 +243,18 @@ def test_determinism_bit_identical(plant: MujocoMotorcyclePlant) -> None:
 def test_ground_touch_is_a_failure(plant: MujocoMotorcyclePlant) -> None:
     # Keep going after the roll limit: a non-tyre geom reaches the ground at about 1.2 rad.
     plant.reset(np.array([0, 0, 0, 0, 0.05, 5.0, 0]), np.zeros(2))
-    while "touched" not in (plant.failure() or "") and plant.time < 4.0:
+    while plant.time < 4.0:
+        why = plant.failure()
+        if why is not None and why.reason.endswith(" touched the ground"):
+            break
         plant.advance(np.zeros(2), 0.002)
-    msg = plant.failure()
-    assert msg is not None and msg.endswith(" touched the ground")
-    assert msg.split()[0] not in ("rear_tyre", "front_tyre", "ground")
+    assert why is not None and why.status == "fell" and why.reason.endswith(" touched the ground")
+    assert why.reason.split()[0] not in ("rear_tyre", "front_tyre", "ground")
     assert 1.1 < abs(plant.state()[3]) < 1.3
     plant.reset(np.zeros(7), np.zeros(2))
     assert plant.failure() is None
     plant.mjdata.qvel[0] = np.nan
-    assert plant.failure() == "state is not finite"
+    assert plant.failure() == PlantFailure("diverged", "state is not finite")
 
 
 def test_a_huge_command_is_a_divergence_logged_without_a_log_file(
@@ -265,8 +269,8 @@ def test_a_huge_command_is_a_divergence_logged_without_a_log_file(
     plant.reset(np.array([0, 0, 0, 0, 0, 5.0, 0]), np.zeros(2))
     with caplog.at_level(logging.WARNING, logger="mujoco"):
         plant.advance(np.array([0.0, 1e200]), DT)
-    message = plant.failure()
-    assert message is not None and "not finite" in message and "BADCTRL" in message
+    why = plant.failure()
+    assert why is not None and why.status == "diverged" and "BADCTRL" in why.reason
     assert any("CTRL" in r.getMessage() for r in caplog.records)
     assert list(tmp_path.iterdir()) == []  # no MUJOCO_LOG.TXT
     plant.reset(np.zeros(7), np.zeros(2))

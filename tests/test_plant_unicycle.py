@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from unimoto.harness.plants.base import PlantFailure
 from unimoto.harness.plants.geometry import body_names, visual_geoms
 from unimoto.harness.plants.unicycle import (
     MujocoUnicyclePlant,
@@ -172,18 +173,18 @@ def test_failure_reports_nan_tip_over_and_bad_input() -> None:
     plant = MujocoUnicyclePlant()
     assert plant.failure() is None
     plant.mj_data.qpos[0] = np.nan
-    assert plant.failure() == "state is not finite"
+    assert plant.failure() == PlantFailure("diverged", "state is not finite")
 
     plant.reset(np.zeros(3), np.zeros(2))
     roll = np.array([np.cos(0.4), np.sin(0.4), 0.0, 0.0])  # 0.8 rad about x
     plant.mj_data.qpos[3:7] = roll
-    message = plant.failure()
-    assert message is not None and "0.80 rad" in message
+    why = plant.failure()
+    assert why is not None and why.status == "fell" and "0.80 rad" in why.reason
 
     plant.reset(np.zeros(3), np.zeros(2))
     plant.advance(np.array([np.nan, 0.0]), CONTROL_DT)
-    message = plant.failure()
-    assert message is not None and "not finite" in message
+    why = plant.failure()
+    assert why is not None and why.status == "diverged" and "not finite" in why.reason
     plant.reset(np.zeros(3), np.zeros(2))
     assert plant.failure() is None
 

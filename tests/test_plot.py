@@ -22,7 +22,9 @@ from unimoto.models.base import wrap_angle
 def make_arrays(n_steps: int = 300, *, seed: int = 0, estimate: bool = True) -> RunArrays:
     """A seeded noisy run on a circle of radius 3 m centred at (1, -2), heading unwrapped once."""
     rng = np.random.default_rng(seed)
-    a = RunArrays.allocate(n_steps, ("x", "y", "theta"), ("v", "omega"), with_estimate=estimate)
+    a = RunArrays.allocate(
+        n_steps, ("x", "y", "theta"), ("v", "omega"), with_estimate=estimate, angle_states=(2,)
+    )
     N = n_steps + 1
     t = np.arange(N) * 0.02
     ang = 0.4 * t

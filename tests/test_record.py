@@ -40,6 +40,7 @@ def make_arrays(
         ("x", "y", "theta"),
         ("v", "omega"),
         with_estimate=estimate,
+        angle_states=(2,),
         n_bodies=2 if bodies else 0,
     )
     N = n_steps + 1

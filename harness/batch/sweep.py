@@ -29,8 +29,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-from unimoto.harness.batch.workers import process_pool
+from unimoto.harness.batch.workers import process_pool, worker_plants
 from unimoto.harness.output.atomic import write_text_atomic
+from unimoto.harness.plants.cache import PlantCache
 from unimoto.models.errors import ScenarioError
 
 
@@ -167,14 +168,18 @@ def make_jobs(base_name: str, base_seed: int, cells: list[Cell], seeds: int) -> 
     return jobs
 
 
-def run_job(scenario: str, overrides: tuple[str, ...], out_dir: str) -> dict[str, Any]:
-    """One run of a sweep (in a worker); a failure of any kind is returned, not raised."""
+def run_job(
+    scenario: str, overrides: tuple[str, ...], out_dir: str, plants: PlantCache | None = None
+) -> dict[str, Any]:
+    """One run of a sweep (here, or in a worker, which keeps its own plants); a failure of
+    any kind is returned, not raised."""
     from unimoto.harness.run import run
     from unimoto.harness.scenario import load
 
     try:
         scn = load(scenario, list(overrides))
-        return run(scenario=scn, out_dir=Path(out_dir), source=scenario).metrics
+        plants = plants if plants is not None else worker_plants()
+        return run(scenario=scn, out_dir=Path(out_dir), source=scenario, plants=plants).metrics
     except Exception as exc:  # a cell that cannot run is a failed cell, not a failed sweep
         return {"status": "error", "message": f"{type(exc).__name__}: {exc}"}
 
@@ -240,8 +245,9 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 def _run_local(scenario: str, jobs: list[Job], out_dir: str, n: int, bar: Any) -> list[dict]:
     results: list[dict[str, Any] | None] = [None] * len(jobs)
     if n <= 1:
+        plants = PlantCache()
         for i, j in enumerate(jobs):
-            results[i] = run_job(scenario, j.overrides, out_dir)
+            results[i] = run_job(scenario, j.overrides, out_dir, plants)
             if bar is not None:
                 bar.update(1)
     else:

@@ -48,14 +48,16 @@ def bench_run(out_dir: Path) -> dict[str, float]:
     """Loop vs bare physics, the scipy solver beside it, and the recording's share."""
     from unimoto.harness.bench.bare import bare_step_seconds
     from unimoto.harness.build import build_plant
+    from unimoto.harness.plants.cache import PlantCache
     from unimoto.harness.run import run
 
     fast = _scenario(MOTO_BENCH)
     scipy_scn = _scenario(MOTO_BENCH, name="bench_motorcycle_scipy", controller__solver="scipy")
-    run(scenario=fast, out_dir=out_dir)  # warm-up: imports, MJCF compile, caches
-    res_fast = run(scenario=fast, out_dir=out_dir).metrics
-    res_scipy = run(scenario=scipy_scn, out_dir=out_dir).metrics
-    plant = build_plant(fast)  # the cached plant of the runs above
+    plants = PlantCache()
+    run(scenario=fast, out_dir=out_dir, plants=plants)  # warm-up: imports, MJCF compile
+    res_fast = run(scenario=fast, out_dir=out_dir, plants=plants).metrics
+    res_scipy = run(scenario=scipy_scn, out_dir=out_dir, plants=plants).metrics
+    plant = build_plant(fast, plants)  # the plant of the runs above
     plant.reset(*_initial(fast))
     bare = bare_step_seconds(plant.mjmodel, plant.mjdata, fast.duration)  # type: ignore[attr-defined]
     wall_fast = float(res_fast["wall_time_s"])

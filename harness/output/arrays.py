@@ -80,9 +80,12 @@ class RunArrays:
         input_names: tuple[str, ...],
         *,
         with_estimate: bool,
+        angle_states: tuple[int, ...],
         n_bodies: int = 0,
     ) -> RunArrays:
-        """Pre-allocate arrays for n_steps + 1 samples, filled with nan."""
+        """Pre-allocate arrays for n_steps + 1 samples, filled with nan.
+
+        angle_states: the indices of the states that are angles (Model.angle_states)."""
         N = n_steps + 1
         n, m = len(state_names), len(input_names)
 
@@ -106,6 +109,7 @@ class RunArrays:
             vel_hat=nan(N, 2) if with_estimate else None,
             body_pos=nan(N, n_bodies, 3) if n_bodies else None,
             body_quat=nan(N, n_bodies, 4) if n_bodies else None,
+            angle_states=angle_states,
         )
 
     def trimmed(self, count: int) -> RunArrays:
@@ -181,17 +185,10 @@ def load_arrays(path: str | Path) -> RunArrays:
         )
 
 
-ANGLE_NAMES = frozenset({"theta", "psi", "phi", "delta"})
-
-
 def angle_indices(arrays: RunArrays, angle_states: Sequence[int] | None = None) -> list[int]:
-    """Indices of the angle states: `angle_states` if given, else `arrays.angle_states`, or,
-    when that is empty (arrays from elsewhere), the states named in ANGLE_NAMES."""
-    if angle_states is None:
-        angle_states = arrays.angle_states or tuple(
-            i for i, n in enumerate(arrays.state_names) if n in ANGLE_NAMES
-        )
-    return list(angle_states)
+    """Indices of the angle states: `angle_states` if given, else the model's, as the loop
+    stored them in `arrays.angle_states` (Model.angle_states)."""
+    return list(arrays.angle_states if angle_states is None else angle_states)
 
 
 def on_reference_branch(

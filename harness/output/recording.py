@@ -55,9 +55,6 @@ GREY = (150, 150, 150, 255)
 # The current position in the x-y view: bright on the viewer's dark background.
 MARKER = (255, 200, 40, 255)
 
-# States that are angles in the models (unicycle theta; motorcycle psi, phi, delta).
-HEADING_NAMES = ("theta", "psi")
-
 _GROUND_RGBA = (0.55, 0.6, 0.55, 1.0)
 _NAME_OK = re.compile(r"[^A-Za-z0-9_\-]")
 
@@ -296,9 +293,9 @@ def _body_entities(arrays: RunArrays) -> list[str]:
 
 
 def _heading_index(arrays: RunArrays) -> int | None:
-    """Index of the heading state (theta or psi), or None."""
-    names = arrays.state_names
-    return next((names.index(n) for n in HEADING_NAMES if n in names), None)
+    """Index of the heading state, or None: the models list it first among their angle states
+    (unicycle theta; motorcycle psi, then phi and delta)."""
+    return arrays.angle_states[0] if arrays.angle_states else None
 
 
 def _log_vehicle_marker(rec: rr.RecordingStream, arrays: RunArrays) -> None:

@@ -2,13 +2,13 @@
 
 MuJoCo meets a NaN, an Inf or a huge value in qpos, qvel, qacc or ctrl by resetting the data
 or ignoring the control, and warns once; a plant that went on would report a state the
-commands never produced. `instability` turns those warnings into the plant's failure reason
-(its text says "not finite", which the run loop reports as `diverged`).
+commands never produced. `instability` turns those warnings into the plant's failure, with
+status `diverged`.
 
 MuJoCo's own warning handler prints to stdout and appends to MUJOCO_LOG.TXT in the working
-directory. Importing this module routes the text to the "mujoco" logger instead (shown on
-stderr at WARNING level): the run's status and message carry the failure, and a headless run
-leaves no stray file behind.
+directory. A plant calls `route_warnings` when it is built: from then on the text goes to the
+"mujoco" logger (shown on stderr at WARNING level), the run's status and message carry the
+failure, and a headless run leaves no stray file behind. Importing this module changes nothing.
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ import logging
 
 import mujoco
 import numpy as np
+
+from unimoto.harness.plants.base import PlantFailure
 
 _log = logging.getLogger("mujoco")
 
@@ -32,14 +34,17 @@ def _warn(message: str) -> None:
     _log.warning("MuJoCo: %s", message)
 
 
-mujoco.set_mju_user_warning(_warn)
+def route_warnings() -> None:
+    """Send MuJoCo's warnings to the "mujoco" logger instead of stdout and MUJOCO_LOG.TXT."""
+    mujoco.set_mju_user_warning(_warn)
 
 
-def instability(d: mujoco.MjData) -> str | None:
+def instability(d: mujoco.MjData) -> PlantFailure | None:
     """Why the simulation in `d` cannot be trusted since its last reset, or None."""
     if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-        return "state is not finite"
+        return PlantFailure("diverged", "state is not finite")
     for w in _UNSTABLE:
         if d.warning[int(w)].number > 0:
-            return f"simulation is not finite: MuJoCo {w.name}, a NaN, Inf or huge value"
+            why = f"simulation is not finite: MuJoCo {w.name}, a NaN, Inf or huge value"
+            return PlantFailure("diverged", why)
     return None

@@ -19,8 +19,9 @@ import mujoco
 import numpy as np
 
 from unimoto.harness.output.arrays import GeomVisual
+from unimoto.harness.plants.base import PlantFailure
 from unimoto.harness.plants.geometry import body_names, visual_geoms
-from unimoto.harness.plants.health import instability
+from unimoto.harness.plants.health import instability, route_warnings
 from unimoto.harness.shipped import mjcf_path
 from unimoto.models.base import FloatArray, Model, wrap_angle
 from unimoto.models.unicycle import unicycle_model
@@ -114,6 +115,7 @@ class MujocoUnicyclePlant:
         if wheel_accel_limit <= 0.0:
             raise ValueError(f"wheel_accel_limit must be positive, got {wheel_accel_limit}")
         path = Path(xml_path) if xml_path is not None else mjcf_path("unicycle.xml")
+        route_warnings()
         m = mujoco.MjModel.from_xml_path(str(path))
         m.opt.timestep = timestep
         # A blow-up must show as a non-finite state, not as a silent reset to qpos0.
@@ -155,7 +157,7 @@ class MujocoUnicyclePlant:
         self._rest_height, self._rest_tilt = self._settle()
         self._cmd = np.zeros(2)  # wheel-speed commands now on the servos [rad/s]
         self._theta = 0.0  # unwrapped heading [rad]
-        self._failure: str | None = None
+        self._failure: PlantFailure | None = None
         self.reset(np.zeros(3), np.zeros(2))
 
     @property
@@ -212,7 +214,7 @@ class MujocoUnicyclePlant:
         """Drive the wheel servos towards the speeds of u = (v, omega) for `duration` [s]."""
         u = np.asarray(u, dtype=np.float64)
         if not np.all(np.isfinite(u)):
-            self._failure = f"input is not finite: {u}"
+            self._failure = PlantFailure("diverged", f"input is not finite: {u}")
             return
         m, d = self._m, self._d
         target = wheel_speeds(u, radius=self.wheel_radius, track=self.track)
@@ -252,7 +254,7 @@ class MujocoUnicyclePlant:
         omega = float((quat_to_mat(d.qpos[i + 3 : i + 7]) @ w_body)[2])
         return np.array([0.5 * self.wheel_radius * (w_left + w_right), omega])
 
-    def failure(self) -> str | None:
+    def failure(self) -> PlantFailure | None:
         if self._failure is not None:
             return self._failure
         d = self._d
@@ -263,7 +265,9 @@ class MujocoUnicyclePlant:
         up = 1.0 - 2.0 * (x_ * x_ + y_ * y_)  # world z of the chassis z axis
         tilt = float(np.arccos(np.clip(up, -1.0, 1.0)))
         if tilt > _MAX_TILT:
-            return f"chassis tilted {tilt:.2f} rad > {_MAX_TILT} rad (tipped over)"
+            return PlantFailure(
+                "fell", f"chassis tilted {tilt:.2f} rad > {_MAX_TILT} rad (tipped over)"
+            )
         return None
 
     def body_poses(self) -> tuple[FloatArray, FloatArray] | None:

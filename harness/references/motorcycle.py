@@ -63,6 +63,7 @@ from typing import Literal
 import numpy as np
 from scipy.integrate import solve_bvp
 
+from unimoto.harness.references.paths import MOTORCYCLE_PATHS
 from unimoto.harness.references.spline import (
     CurveMotion,
     PiecewisePoly,
@@ -75,8 +76,6 @@ from unimoto.harness.references.spline import (
 from unimoto.harness.references.unicycle import CircleCurve
 from unimoto.models.base import FloatArray
 from unimoto.models.motorcycle import INPUT_NAMES, STATE_NAMES, MotorcycleParams
-
-MOTORCYCLE_PATHS = ("lane_change", "circle", "slalom", "overtake", "waypoints")
 
 LANE_LEAD = 20.0  # straight before a lane change [m]
 LANE_LENGTH = 40.0  # longitudinal length of one lane change [m]

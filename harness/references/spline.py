@@ -30,7 +30,7 @@ from typing import Protocol
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
-from unimoto.models.base import FloatArray
+from unimoto.models.base import FloatArray, wrap_angle
 
 # Degree-7 smoothstep S(u) and its derivatives, ascending coefficients.
 _S7 = np.array([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])
@@ -263,10 +263,6 @@ def constant_speed_timing(curve: PlanarCurve, *, spacing: float = 0.05) -> Const
     )
 
 
-def _wrap(a: FloatArray) -> FloatArray:
-    return np.asarray((a + np.pi) % (2.0 * np.pi) - np.pi)
-
-
 @dataclass(frozen=True)
 class CurveMotion:
     """The curve driven at constant speed v [m/s] from its start at t = 0.
@@ -307,7 +303,7 @@ class CurveMotion:
         r[1] = c[1] * a  # r' = c' tau'
         r[2] = c[2] * a**2 + c[1] * b  # r'' = c'' tau'^2 + c' tau''
         r[3] = c[3] * a**3 + 3.0 * c[2] * a * b + c[1] * e  # Faa di Bruno, third order
-        heading = anchor + _wrap(np.arctan2(r[1, :, 1], r[1, :, 0]) - anchor)
+        heading = anchor + wrap_angle(np.arctan2(r[1, :, 1], r[1, :, 0]) - anchor)
         return r, heading
 
 

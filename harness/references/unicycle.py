@@ -43,11 +43,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from unimoto.harness.references.paths import UNICYCLE_PATHS
 from unimoto.harness.references.spline import CurveMotion, curve_motion, smoothstep, waypoint_curve
 from unimoto.models.base import FloatArray
 from unimoto.models.unicycle import INPUT_NAMES, STATE_NAMES
-
-UNICYCLE_PATHS = ("circle", "eight", "curve", "parking", "waypoints")
 
 
 def _rot(a: float) -> FloatArray:

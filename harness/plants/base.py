@@ -1,0 +1,65 @@
+"""The plant contract: what the loop asks of the true vehicle, and how a plant says it failed.
+
+A plant is the "real" vehicle. Controllers and estimators never see it; the loop reads its
+paper-model state and hands it inputs. The plants: `model.py` (the paper's model by RK4),
+`unicycle.py` and `motorcycle.py` (MuJoCo).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Protocol
+
+from unimoto.harness.output.arrays import GeomVisual
+from unimoto.models.base import FloatArray, Model
+
+# |roll| beyond which the motorcycle has fallen [rad].
+ROLL_LIMIT_RAD = 1.0
+
+
+@dataclass(frozen=True)
+class PlantFailure:
+    """Why a plant cannot go on: `fell` (the vehicle is down, or touched the ground with a part
+    that is not a tyre) or `diverged` (the simulation itself is not finite)."""
+
+    status: Literal["fell", "diverged"]
+    reason: str
+
+
+class Plant(Protocol):
+    """The true vehicle.
+
+    model: the paper model whose state this plant reports.
+    time: simulated time [s].
+    body_names / geoms: the scene for the recording (empty for the model plant).
+    """
+
+    model: Model
+    body_names: tuple[str, ...]
+    geoms: list[GeomVisual]
+
+    @property
+    def time(self) -> float: ...
+
+    def reset(self, x0: FloatArray, u0: FloatArray) -> None:
+        """Start at paper state x0 (n,), moving as input u0 (m,) makes it move."""
+
+    def advance(self, u: FloatArray, duration: float) -> None:
+        """Hold input u (m,) for `duration` seconds (several physics steps)."""
+
+    def state(self) -> FloatArray:
+        """The paper-model state (n,) of the true vehicle."""
+
+    def planar_velocity(self) -> FloatArray:
+        """(x_dot, y_dot) [m/s] of the point whose (x, y) the state reports."""
+
+    def measured_input(self) -> FloatArray:
+        """The input (m,) the vehicle executes now, as its own sensors see it (unicycle:
+        wheel-odometry speed and gyro yaw rate; motorcycle: rear-wheel acceleration and
+        steering rate). The model plant executes exactly what it was told."""
+
+    def failure(self) -> PlantFailure | None:
+        """None while the run may go on, else what ended it (a status and a reason)."""
+
+    def body_poses(self) -> tuple[FloatArray, FloatArray] | None:
+        """World positions (nbody x 3) and wxyz quaternions (nbody x 4), or None."""
