@@ -47,6 +47,25 @@ class RiccatiStats:
     rho_used_max: float
 
 
+def riccati_stats(
+    solve_us: Sequence[float] | FloatArray,
+    feasible: Sequence[bool] | np.ndarray,
+    rho_used: Sequence[float] | FloatArray,
+) -> RiccatiStats:
+    """RiccatiStats of per-step records (N,): solve time [us] (nan where no solve ran),
+    feasibility at the configured rho, rho used (nan where none was)."""
+    us = np.asarray(solve_us, dtype=np.float64)
+    solved = np.isfinite(us)
+    rho = np.asarray(rho_used, dtype=np.float64)
+    rho = rho[~np.isnan(rho)]
+    return RiccatiStats(
+        solves=int(np.count_nonzero(solved)),
+        infeasible=int(np.count_nonzero(~np.asarray(feasible, dtype=bool))),
+        median_us=float(np.median(us[solved])) if solved.any() else math.nan,
+        rho_used_max=float(np.max(rho)) if len(rho) else math.nan,
+    )
+
+
 def hinf_input(
     B: FloatArray, P: FloatArray, e: FloatArray, *, r: float, u_ref: FloatArray | None
 ) -> FloatArray:
@@ -137,9 +156,8 @@ class HinfController:
         self._P: FloatArray | None = None
         self._rho_P = math.nan  # rho at which _P was solved
         self._info = StepInfo()
-        self._solve_us: list[float] = []
-        self._infeasible = 0
-        self._rho_max = math.nan
+        # Per step: solve time [us], feasible at the configured rho, rho used (the stats).
+        self._steps: list[tuple[float, bool, float]] = []
 
     @property
     def info(self) -> StepInfo:
@@ -151,13 +169,9 @@ class HinfController:
         return self._P
 
     def stats(self) -> RiccatiStats:
-        us = self._solve_us
-        return RiccatiStats(
-            solves=len(us),
-            infeasible=self._infeasible,
-            median_us=float(np.median(us)) if us else math.nan,
-            rho_used_max=self._rho_max,
-        )
+        """What this controller's solves did since its reset."""
+        us, feasible, rho = zip(*self._steps, strict=True) if self._steps else ((), (), ())
+        return riccati_stats(us, feasible, rho)
 
     def __call__(self, t: float, belief: Belief, ref: Reference) -> FloatArray:
         x = belief.x
@@ -165,12 +179,12 @@ class HinfController:
         t0 = time.perf_counter()
         try:
             P, rho_used, feasible = self._solve(A, B)
-        finally:
-            us = (time.perf_counter() - t0) * 1e6
-            self._solve_us.append(us)
+        except RiccatiInfeasible:
+            self._steps.append(((time.perf_counter() - t0) * 1e6, False, math.nan))
+            raise
+        us = (time.perf_counter() - t0) * 1e6
+        self._steps.append((us, feasible, rho_used))
         self._P, self._rho_P = P, rho_used
-        if not rho_used <= self._rho_max:  # also replaces the initial nan
-            self._rho_max = rho_used
         e = self.model.error(x, ref.state(t))
         u_ref = ref.input(t + self.feedforward_lead) if self.feedforward else None
         u = hinf_input(B, P, e, r=self.r, u_ref=u_ref)
@@ -188,7 +202,6 @@ class HinfController:
             )
             return sol.P, self.rho, True
         except RiccatiInfeasible:
-            self._infeasible += 1
             if self.on_infeasible == "error":
                 raise
         if self.on_infeasible == "raise_rho" and math.isfinite(self.rho):

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from unimoto.controllers.hinf import riccati_stats
 from unimoto.harness.output.arrays import RunArrays
 from unimoto.models.base import FloatArray, Model
 
@@ -55,14 +56,14 @@ def tracking_metrics(model: Model, arrays: RunArrays, *, duration: float) -> dic
 
 
 def riccati_metrics(arrays: RunArrays) -> dict[str, Any]:
-    """Riccati figures over the run: solves, infeasible steps, median solve time, largest rho."""
-    solved = np.isfinite(arrays.solve_us)
-    rho = arrays.rho_used[np.isfinite(arrays.rho_used)]
+    """Riccati figures over the run (controllers.hinf.riccati_stats): solves, infeasible
+    steps, median solve time [us], largest rho used (None when not finite: none, or LQR)."""
+    s = riccati_stats(arrays.solve_us, arrays.feasible, arrays.rho_used)
     return {
-        "solves": int(np.count_nonzero(solved)),
-        "infeasible": int(np.count_nonzero(~arrays.feasible)),
-        "median_us": float(np.median(arrays.solve_us[solved])) if solved.any() else None,
-        "rho_used_max": float(np.max(rho)) if len(rho) else None,
+        "solves": s.solves,
+        "infeasible": s.infeasible,
+        "median_us": s.median_us if np.isfinite(s.median_us) else None,
+        "rho_used_max": s.rho_used_max if np.isfinite(s.rho_used_max) else None,
     }
 
 
