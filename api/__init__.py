@@ -1,33 +1,122 @@
 """unimoto: an evaluation harness for nonlinear control and estimation of wheeled vehicles.
 
 The Python API is `run` and `load_scenario`; the command line (`unimoto`, or
-`python -m unimoto`) is a thin layer over them.
+`python -m unimoto`) is a thin layer over them::
+
+    import unimoto
+
+    out = unimoto.run("unicycle_circle")                 # a shipped name, nothing written
+    out.status, out.rmse["x"], out.t, out.x, out.x_ref   # metrics and arrays in memory
+    out = unimoto.run("my.yaml", out_dir="runs", overrides=["controller.rho=20"])
+    out.json_path, out.rrd_path, out.npz_path            # the three files
+
+    class MyLaw:                                         # any object with reset and __call__
+        def reset(self, u0): ...
+        def __call__(self, t, belief, ref): return ref.input(t)
+
+    unimoto.run("unicycle_circle", controller=MyLaw())
+
+The plugin contract (what a controller or estimator object must have, and what a
+scenario's `kind: plugin` factory receives) is `unimoto.harness.plugins`. Nothing heavy
+is imported with the package: `run`, `load_scenario` and the names `Outcome`,
+`Scenario`, `ScenarioError` load what they need when first used.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from pathlib import Path
-
     from unimoto.harness.run import Outcome
     from unimoto.harness.scenario import Scenario
+    from unimoto.models.errors import ScenarioError
 
-__all__ = ["load_scenario", "run"]
+__all__ = ["Outcome", "Scenario", "ScenarioError", "load_scenario", "run"]
 
 
-def load_scenario(source: str | Path, overrides: list[str] | None = None) -> Scenario:
-    """The typed scenario of a file or a shipped scenario's name, with `--set` style overrides."""
+def load_scenario(source: str | os.PathLike[str], overrides: Sequence[str] = ()) -> Scenario:
+    """The typed scenario of a file or a shipped scenario's name, with `--set` style overrides.
+
+    source: a scenario YAML file, or the name of a shipped scenario (`unimoto list`); a file
+    that exists wins over a shipped name. overrides: "dotted.key=value" strings, the value
+    parsed as YAML, validated like the file. Raises ScenarioError (one line naming the
+    file and the field) on bad input.
+    """
     from unimoto.harness.scenario import load_named
 
-    return load_named(source, overrides)
+    return load_named(os.fspath(source), _overrides(overrides))
 
 
-def run(scenario: Scenario, *, out_dir: str | Path) -> Outcome:
-    """Build, simulate and write the outputs of one scenario (see `unimoto.harness.run.run`)."""
+def run(
+    scenario: Scenario | str | os.PathLike[str],
+    *,
+    out_dir: str | os.PathLike[str] | None = None,
+    overrides: Sequence[str] = (),
+    controller: object | None = None,
+    estimator: object | None = None,
+    progress: bool = False,
+) -> Outcome:
+    """Build and simulate one scenario; return its Outcome (metrics, arrays, file paths).
+
+    scenario: a Scenario (from `load_scenario`), a scenario file's path, or a shipped
+      scenario's name.
+    out_dir: where to write NAME.json, NAME.npz and NAME.rrd (str or path); None (the
+      default) writes nothing and the Outcome's paths are None.
+    overrides: "dotted.key=value" strings as `--set` takes them, applied to the scenario
+      (a Scenario object too) and validated like a file.
+    controller / estimator: an object to run in place of the scenario's own, for
+      interactive work without a factory string; it must satisfy the protocol of
+      unimoto.harness.plugins (a controller: reset(u0) and __call__(t, belief, ref) -> u).
+      The metrics record it as {"object": "module.Type"} under "plugins".
+    progress: show a progress bar on stderr.
+
+    A run that fails (the vehicle falls, a plugin raises, ...) returns normally: its
+    `status` says what happened. Bad input raises ScenarioError before anything runs.
+    """
     from pathlib import Path
 
     from unimoto.harness.run import run as _run
+    from unimoto.harness.scenario import Scenario, apply_overrides, validate
 
-    return _run(scenario=scenario, out_dir=Path(out_dir))
+    extra = _overrides(overrides)
+    if isinstance(scenario, Scenario):
+        scn, source = scenario, scenario.name or "scenario"
+        if extra:
+            raw = apply_overrides(scenario.model_dump(mode="json"), extra)
+            scn = validate(raw, source=source)
+    else:
+        source = os.fspath(scenario)
+        scn = load_scenario(source, extra)
+    return _run(
+        scenario=scn,
+        out_dir=None if out_dir is None else Path(out_dir),
+        source=source,
+        progress=progress,
+        controller=controller,
+        estimator=estimator,
+    )
+
+
+def _overrides(overrides: Sequence[str]) -> list[str]:
+    # One string is one override, not a sequence of one-character ones.
+    return [overrides] if isinstance(overrides, str) else list(overrides)
+
+
+def __getattr__(name: str) -> Any:
+    """The result, scenario and error types, imported on first use (keeps `import unimoto`
+    light: the command line sets its thread environment before numpy loads)."""
+    if name == "Outcome":
+        from unimoto.harness.run import Outcome
+
+        return Outcome
+    if name == "Scenario":
+        from unimoto.harness.scenario import Scenario
+
+        return Scenario
+    if name == "ScenarioError":
+        from unimoto.models.errors import ScenarioError
+
+        return ScenarioError
+    raise AttributeError(f"module 'unimoto' has no attribute {name!r}")

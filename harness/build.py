@@ -108,7 +108,9 @@ def build_reference(scn: Scenario, model: Model, params: MotorcycleParams | None
     )
 
 
-def build_controller(scn: Scenario, model: Model) -> Controller:
+def build_controller(scn: Scenario, model: Model, *, source: str = "") -> Controller:
+    """The scenario's controller; a plugin is imported, called and checked here (a failure
+    is a ScenarioError naming `source` and controller.factory)."""
     cc = scn.controller
     q = tuple(cc.q) if cc.q is not None else DEFAULT_Q[scn.vehicle]
     match cc.kind:
@@ -144,10 +146,21 @@ def build_controller(scn: Scenario, model: Model) -> Controller:
             return FlatnessController(poles=cc.poles, dt=1.0 / cc.rate_hz, xi_min=cc.xi_min)
         case "none":
             return FeedforwardOnly()
+        case "plugin":
+            from unimoto.harness.plugins import ControllerContext, build_controller_plugin
+
+            assert cc.factory is not None  # the schema requires it with kind plugin
+            ctx = ControllerContext(
+                model=model, dt=1.0 / cc.rate_hz, params=cc.params, vehicle=scn.vehicle
+            )
+            return build_controller_plugin(cc.factory, ctx, source=source or scn.name or "run")
     raise AssertionError(f"unhandled controller {cc.kind}")
 
 
-def build_estimator(scn: Scenario, model: Model, sensors: Sensors) -> Estimator | None:
+def build_estimator(
+    scn: Scenario, model: Model, sensors: Sensors, *, source: str = ""
+) -> Estimator | None:
+    """The scenario's estimator (None for kind none); a plugin as in build_controller."""
     ec = scn.estimator
     meas_std = sensors.noise_std_by_state(model.n)
     # None: each filter's own default (a per-second variance for the model-state
@@ -183,11 +196,40 @@ def build_estimator(scn: Scenario, model: Model, sensors: Sensors) -> Estimator 
             from unimoto.estimators.ukf import UKF
 
             return UKF(model=model, meas_std=meas_std, process_var=pv)
+        case "plugin":
+            from unimoto.harness.plugins import (
+                EstimatorContext,
+                SensorSpec,
+                build_estimator_plugin,
+            )
+
+            assert ec.factory is not None  # the schema requires it with kind plugin
+            rate = scn.controller.rate_hz
+            spec = SensorSpec(
+                measure=tuple(ec.measure),
+                noise_std=tuple(float(s) for s in ec.noise_std),
+                rate_hz=tuple(float(r) for r in (ec.rate_hz or [rate] * len(ec.measure))),
+                state_idx=tuple(int(i) for i in sensors.state.idx),
+                state_noise_std=meas_std,
+                input_idx=tuple(int(i) for i in sensors.inputs.idx),
+            )
+            ctx = EstimatorContext(
+                model=model,
+                dt=1.0 / rate,
+                sensors=spec,
+                params=ec.params,
+                vehicle=scn.vehicle,
+                initial_std=ec.initial_std,
+            )
+            return build_estimator_plugin(ec.factory, ctx, source=source or scn.name or "run")
     raise AssertionError(f"unhandled estimator {ec.kind}")
 
 
-def build(scn: Scenario, plants: PlantCache | None = None) -> Setup:
-    """Everything one run of `scn` needs; MuJoCo plants come from `plants` when given."""
+def build(scn: Scenario, plants: PlantCache | None = None, *, source: str = "") -> Setup:
+    """Everything one run of `scn` needs; MuJoCo plants come from `plants` when given.
+
+    source: the scenario's file, named by the one-line errors of a plugin that fails to
+    import, to build or to conform (ScenarioError)."""
     plant = build_plant(scn, plants)
     params = getattr(plant, "params", None) if scn.vehicle == "motorcycle" else None
     if params is not None and scn.controller.model_terms:
@@ -210,11 +252,11 @@ def build(scn: Scenario, plants: PlantCache | None = None) -> Setup:
 
         model = motorcycle_model(params or MotorcycleParams())
     reference = build_reference(scn, model, params)
-    controller = build_controller(scn, model)
+    controller = build_controller(scn, model, source=source)
     sensors = None
     estimator = None
     if scn.estimator.kind != "none":
         ec = scn.estimator
         sensors = Sensors.build(model, ec.measure, ec.noise_std, ec.rate_hz, scn.controller.rate_hz)
-        estimator = build_estimator(scn, model, sensors)
+        estimator = build_estimator(scn, model, sensors, source=source)
     return Setup(model, plant, reference, controller, sensors, estimator)

@@ -26,6 +26,7 @@ import numpy as np
 from unimoto.estimators.observability import unobservable_states
 from unimoto.harness.build import Setup
 from unimoto.harness.output.arrays import RunArrays
+from unimoto.harness.plugins import ControllerPlugin, DiagnosticSeries, EstimatorPlugin, PluginError
 from unimoto.harness.references.table import TabulatedReference
 from unimoto.harness.scenario import Scenario
 from unimoto.models.belief import Belief
@@ -34,7 +35,8 @@ from unimoto.models.errors import EstimatorError, RiccatiInfeasible
 # Position error [m] beyond which a run is called diverged.
 DIVERGED_POSITION_M = 100.0
 
-Status = Literal["ok", "fell", "diverged", "infeasible", "interrupted"]
+# plugin_error: a plugin (unimoto.harness.plugins) raised, or returned an unusable value.
+Status = Literal["ok", "fell", "diverged", "infeasible", "interrupted", "plugin_error"]
 
 
 @dataclass
@@ -92,13 +94,21 @@ def failure_of(exc: Exception, t: float) -> Failure:
     """The Failure of a known exception raised by a stage at time t [s]."""
     if isinstance(exc, RiccatiInfeasible):
         return Failure("infeasible", str(exc), t)
+    if isinstance(exc, PluginError):
+        return Failure("plugin_error", str(exc), t)
     if isinstance(exc, EstimatorError):  # e.g. an H-infinity theta no longer admissible
         return Failure("diverged", f"estimator: {exc}", t)
     return Failure("diverged", f"{type(exc).__name__}: {exc}", t)
 
 
 # Exceptions that end a run with a status instead of escaping the loop.
-RUN_FAILURES = (RiccatiInfeasible, EstimatorError, FloatingPointError, np.linalg.LinAlgError)
+RUN_FAILURES = (
+    RiccatiInfeasible,
+    EstimatorError,
+    PluginError,
+    FloatingPointError,
+    np.linalg.LinAlgError,
+)
 
 
 @dataclass
@@ -164,6 +174,17 @@ class _Run:
         )
         self.count = 0
         self.u_prev = np.zeros(model.m)
+        # A plugin's own per-step diagnostics, one series per name.
+        n = self.n_steps + 1
+        ctrl = setup.controller
+        self.ctrl_diag = (
+            DiagnosticSeries("controller", ctrl.name, n)
+            if isinstance(ctrl, ControllerPlugin)
+            else None
+        )
+        self.est_diag = (
+            DiagnosticSeries("estimator", est.name, n) if isinstance(est, EstimatorPlugin) else None
+        )
 
     def timed(self, stage: str, call: Callable[[], Any]) -> Any:
         c0 = time.perf_counter()
@@ -224,6 +245,8 @@ class _Run:
         z, idx = sensors.measure(x, k, self.rng_sensors)
         belief: Belief = self.timed("estimator_s", lambda: est.update(z, idx))
         a.x_hat[k] = belief.x
+        if self.est_diag is not None:
+            self.est_diag.record(k, est.last_diagnostics)  # type: ignore[union-attr]
         if belief.velocity is not None:
             a.vel_hat[k] = belief.velocity
         if not np.all(np.isfinite(belief.x)):
@@ -244,6 +267,8 @@ class _Run:
             "controller_s", lambda: np.asarray(ctrl(t, belief, self.ref), dtype=np.float64)
         )
         info = ctrl.info
+        if self.ctrl_diag is not None:
+            self.ctrl_diag.record(k, ctrl.last_diagnostics)  # type: ignore[attr-defined]
         a.rho_used[k] = info.rho_used
         a.solve_us[k] = info.solve_us
         a.feasible[k] = info.feasible
@@ -294,13 +319,21 @@ class _Run:
         if count and not np.all(np.isfinite(a.u[count - 1])):
             a.u[count - 1] = a.u[count - 2] if count > 1 else a.u_ref[count - 1]
         if est is not None and count and a.x_hat is not None and a.vel_hat is not None:
-            b = est.belief
+            try:
+                b = est.belief
+            except PluginError:  # the run has ended with it already: keep what was recorded
+                b = Belief(a.x_hat[count - 1], np.zeros((model.n, model.n)))
             if not np.all(np.isfinite(a.x_hat[count - 1])):
                 a.x_hat[count - 1] = b.x
                 if b.velocity is not None:
                     a.vel_hat[count - 1] = b.velocity
                 elif count > 1:
                     a.vel_hat[count - 1] = model.f(b.x, a.u[count - 1])[:2]
+        for series in (self.ctrl_diag, self.est_diag):
+            if series is not None:
+                a.diagnostics.update(
+                    {f"{series.role}.{k}": v for k, v in series.trimmed(count).items()}
+                )
         return a.trimmed(count)
 
 
@@ -309,11 +342,11 @@ def simulate(
 ) -> LoopResult:
     """Run the loop of one built scenario to its duration or its first failure."""
     run = _Run(scn, setup, stop)
-    run.start()
     bar = _progress_bar(run.n_steps, scn.name or "run") if progress else None
     failure: Failure | None = None
     wall0 = time.perf_counter()
     try:
+        run.start()  # a plugin's reset may raise: a failure at t = 0
         for k in range(run.n_steps + 1):
             failure = run.step(k)
             if failure is not None:

@@ -33,8 +33,22 @@ An estimator plugin (`PluginEstimator`) needs ``reset(x0, P0)``, ``predict(u, dt
 `unimoto.estimators.base.Estimator`; ``diagnostics`` as above.
 
 An exception a plugin raises while the run goes on (in reset, a step, predict, update)
-becomes a `PluginError`: the run ends with status ``error`` at that time and still
-writes its three files, whose metrics name the plugin, the method and the exception.
+becomes a `PluginError`: the run ends with status ``plugin_error`` at that time and still
+writes its three files, whose metrics name the plugin, the method and the exception
+(exit code 1, as for any run that did not end ok). The status is not the suite's
+``error``, which means a scenario that could not be loaded or built at all.
+
+The metrics record each plugin under ``plugins``: ``{"controller": {"factory":
+"pkg.mod:attr", "params": {...}, "diagnostics": [names]}}`` (``"object":
+"module.Type"`` in place of the factory for an object passed to `unimoto.run`); the
+recording carries the same metrics and the scenario YAML, and the diagnostics as
+``/plugins/<controller|estimator>/<name>``.
+
+Plugins in batch runs: `unimoto suite` and `unimoto sweep` import the module in each
+worker process (the process pool forks from a parent that has imported it; Ray workers
+import it themselves), so the module must be importable there too: PYTHONPATH set in the
+environment that starts the command (Ray: the cluster's workers' environment, or
+``runtime_env={"env_vars": {"PYTHONPATH": ...}}``), or the module installed as a package.
 
 A plugin sees only what a controller (or an estimator) may know: the paper's model
 of the vehicle (not the plant), the control period, its params, and for an estimator
@@ -43,6 +57,7 @@ the sensors' channels and noise; never whether the plant is MuJoCo or the model.
 
 from __future__ import annotations
 
+import copy
 import importlib
 import inspect
 import math
@@ -90,7 +105,8 @@ _DIAG_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
 def _frozen(params: Mapping[str, Any] | None) -> Mapping[str, Any]:
-    return MappingProxyType(dict(params or {}))
+    """A read-only copy: a plugin cannot change the scenario's params (nor another run's)."""
+    return MappingProxyType(copy.deepcopy(dict(params or {})))
 
 
 @dataclass(frozen=True)
@@ -108,6 +124,9 @@ class ControllerContext:
     dt: float
     params: Mapping[str, Any] = field(default_factory=lambda: _frozen(None))
     vehicle: str = "unicycle"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "params", _frozen(self.params))
 
 
 @dataclass(frozen=True)
@@ -148,6 +167,9 @@ class EstimatorContext:
     params: Mapping[str, Any] = field(default_factory=lambda: _frozen(None))
     vehicle: str = "unicycle"
     initial_std: float = 0.5
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "params", _frozen(self.params))
 
 
 # ---------------------------------------------------------------------------
@@ -368,14 +390,24 @@ class ControllerPlugin:
     """A controller plugin behind the harness's Controller protocol (controllers/base.py).
 
     Each call is checked: an exception, an input of the wrong shape or diagnostics that
-    are not numbers become a PluginError naming the plugin, the method and the time.
+    are not numbers become a PluginError naming the plugin and the method.
+    record: what the metrics say of the plugin ({"factory": ..., "params": ...}, or
+    {"object": "module.Type"} for an object passed from Python).
     """
 
     role = "controller"
 
-    def __init__(self, obj: PluginController, *, name: str, n_inputs: int) -> None:
+    def __init__(
+        self,
+        obj: PluginController,
+        *,
+        name: str,
+        n_inputs: int,
+        record: Mapping[str, Any] | None = None,
+    ) -> None:
         self.obj = obj
         self.name = name
+        self.record: dict[str, Any] = dict(record or {"object": name})
         self._m = n_inputs
         self._has_info = _has(obj, "info")
         self._has_diag = _has(obj, "diagnostics")
@@ -398,16 +430,14 @@ class ControllerPlugin:
             raw = self.obj(t, belief, ref)
             u = np.asarray(raw, dtype=np.float64)
         except Exception as exc:
-            raise self._fail("__call__", f"raised {_one_line(exc)} at t = {t:.3f} s") from exc
+            raise self._fail("__call__", f"raised {_one_line(exc)}") from exc
         if u.shape != (self._m,):
-            raise self._fail(
-                "__call__", f"returned shape {u.shape}, expected ({self._m},) at t = {t:.3f} s"
-            )
+            raise self._fail("__call__", f"returned shape {u.shape}, expected ({self._m},)")
         if self._has_info:
             try:
                 info = self.obj.info  # type: ignore[attr-defined]
             except Exception as exc:
-                raise self._fail("info", f"raised {_one_line(exc)} at t = {t:.3f} s") from exc
+                raise self._fail("info", f"raised {_one_line(exc)}") from exc
             self.info = _as_step_info(info)
         if self._has_diag:
             try:
@@ -419,13 +449,22 @@ class ControllerPlugin:
 
 
 class EstimatorPlugin:
-    """An estimator plugin behind the harness's Estimator protocol (estimators/base.py)."""
+    """An estimator plugin behind the harness's Estimator protocol (estimators/base.py);
+    checked and recorded as ControllerPlugin is."""
 
     role = "estimator"
 
-    def __init__(self, obj: PluginEstimator, *, name: str, n_states: int) -> None:
+    def __init__(
+        self,
+        obj: PluginEstimator,
+        *,
+        name: str,
+        n_states: int,
+        record: Mapping[str, Any] | None = None,
+    ) -> None:
         self.obj = obj
         self.name = name
+        self.record: dict[str, Any] = dict(record or {"object": name})
         self._n = n_states
         self._has_diag = _has(obj, "diagnostics")
         self.last_diagnostics: dict[str, float] = {}
@@ -504,19 +543,37 @@ def object_name(obj: object) -> str:
     return f"{t.__module__}.{t.__qualname__}"
 
 
-def wrap_controller(obj: object, *, name: str, n_inputs: int, where: str) -> ControllerPlugin:
+def wrap_controller(
+    obj: object,
+    *,
+    name: str,
+    n_inputs: int,
+    where: str,
+    record: Mapping[str, Any] | None = None,
+) -> ControllerPlugin:
     """Check `obj` against PluginController and wrap it; ScenarioError when it lacks a method."""
     _require(
         obj, missing_members(obj, CONTROLLER_METHODS), role="controller", spec=name, where=where
     )
-    return ControllerPlugin(obj, name=name, n_inputs=n_inputs)  # type: ignore[arg-type]
+    return ControllerPlugin(obj, name=name, n_inputs=n_inputs, record=record)  # type: ignore[arg-type]
 
 
-def wrap_estimator(obj: object, *, name: str, n_states: int, where: str) -> EstimatorPlugin:
+def wrap_estimator(
+    obj: object,
+    *,
+    name: str,
+    n_states: int,
+    where: str,
+    record: Mapping[str, Any] | None = None,
+) -> EstimatorPlugin:
     """Check `obj` against PluginEstimator and wrap it; ScenarioError when it lacks a member."""
     missing = missing_members(obj, ESTIMATOR_METHODS, ESTIMATOR_ATTRIBUTES)
     _require(obj, missing, role="estimator", spec=name, where=where)
-    return EstimatorPlugin(obj, name=name, n_states=n_states)  # type: ignore[arg-type]
+    return EstimatorPlugin(obj, name=name, n_states=n_states, record=record)  # type: ignore[arg-type]
+
+
+def _factory_record(spec: str, params: Mapping[str, Any]) -> dict[str, Any]:
+    return {"factory": spec, "params": copy.deepcopy(dict(params))}
 
 
 def build_controller_plugin(spec: str, ctx: ControllerContext, *, source: str) -> ControllerPlugin:
@@ -527,7 +584,9 @@ def build_controller_plugin(spec: str, ctx: ControllerContext, *, source: str) -
     where = f"{source}: controller.factory"
     factory = load_factory(spec, where=where)
     obj = _call_factory(factory, ctx, spec=spec, where=where)
-    return wrap_controller(obj, name=spec, n_inputs=ctx.model.m, where=where)
+    return wrap_controller(
+        obj, name=spec, n_inputs=ctx.model.m, where=where, record=_factory_record(spec, ctx.params)
+    )
 
 
 def build_estimator_plugin(spec: str, ctx: EstimatorContext, *, source: str) -> EstimatorPlugin:
@@ -538,4 +597,6 @@ def build_estimator_plugin(spec: str, ctx: EstimatorContext, *, source: str) -> 
     where = f"{source}: estimator.factory"
     factory = load_factory(spec, where=where)
     obj = _call_factory(factory, ctx, spec=spec, where=where)
-    return wrap_estimator(obj, name=spec, n_states=ctx.model.n, where=where)
+    return wrap_estimator(
+        obj, name=spec, n_states=ctx.model.n, where=where, record=_factory_record(spec, ctx.params)
+    )

@@ -4,8 +4,12 @@
 under a temporary name and renamed when complete: the recording (.rrd), the
 arrays (.npz) and, last, the metrics (.json). A run that fails (the vehicle
 falls, the Riccati equation is infeasible with on_infeasible: error, the state
-goes NaN, the process is interrupted) still writes all three, and the metrics
-say what happened.
+goes NaN, a plugin raises, the process is interrupted) still writes all three, and
+the metrics say what happened. With out_dir None nothing is written: the Outcome
+holds the same metrics and arrays in memory (the Python API's interactive use).
+
+Statuses: ok, fell, diverged, infeasible, interrupted, plugin_error (a plugin
+controller or estimator raised or returned an unusable value; unimoto.harness.plugins).
 """
 
 from __future__ import annotations
@@ -19,52 +23,113 @@ from typing import Any
 
 import numpy as np
 
-from unimoto.harness.build import build
+from unimoto.harness.build import Setup, build
 from unimoto.harness.loop import LoopResult, StopFlag, simulate
 from unimoto.harness.output import metrics as metrics_mod
 from unimoto.harness.output.arrays import RunArrays, save_arrays
 from unimoto.harness.output.atomic import write_atomic, write_text_atomic
 from unimoto.harness.plants.cache import PlantCache
 from unimoto.harness.scenario import Scenario, to_yaml
+from unimoto.models.base import FloatArray
 from unimoto.models.errors import EstimatorError, ScenarioError
 
 
-@dataclass
+@dataclass(frozen=True)
 class Outcome:
+    """What one run gives back (`unimoto.run` returns it).
+
+    metrics: the metrics JSON's content (DESIGN.md section 2.3): status, message, rmse,
+      late_rmse, ...; figures that are not finite are None.
+    json_path, rrd_path, npz_path: the three files written, or None when the run wrote
+      nothing (out_dir None).
+    arrays: the run's float64 arrays (unimoto.harness.output.arrays.RunArrays); the
+      properties below are its main ones, N samples at the control steps.
+    """
+
     metrics: dict[str, Any]
-    json_path: Path
-    rrd_path: Path
-    npz_path: Path
+    json_path: Path | None
+    rrd_path: Path | None
+    npz_path: Path | None
     arrays: RunArrays = field(repr=False)
+
+    @property
+    def status(self) -> str:
+        """ok, fell, diverged, infeasible, interrupted or plugin_error."""
+        return str(self.metrics["status"])
+
+    @property
+    def rmse(self) -> dict[str, float | None]:
+        """RMSE of each state over the run (angles wrapped)."""
+        return dict(self.metrics["rmse"])
+
+    @property
+    def t(self) -> FloatArray:
+        """(N,) simulated time [s]."""
+        return self.arrays.t
+
+    @property
+    def x(self) -> FloatArray:
+        """(N x n) true state, in the model's state order (`state_names`)."""
+        return self.arrays.x
+
+    @property
+    def x_ref(self) -> FloatArray:
+        """(N x n) reference state."""
+        return self.arrays.x_ref
+
+    @property
+    def x_hat(self) -> FloatArray | None:
+        """(N x n) the estimator's estimate, None when none runs."""
+        return self.arrays.x_hat
+
+    @property
+    def u(self) -> FloatArray:
+        """(N x m) applied input, held from t[k] to t[k+1] (`input_names`)."""
+        return self.arrays.u
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return self.arrays.state_names
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return self.arrays.input_names
 
 
 def run(
     *,
     scenario: Scenario,
-    out_dir: Path,
+    out_dir: Path | None,
     stop: StopFlag | None = None,
     progress: bool = False,
     source: str = "",
     plants: PlantCache | None = None,
+    controller: object | None = None,
+    estimator: object | None = None,
 ) -> Outcome:
-    """Build, simulate and write the outputs of one scenario.
+    """Build, simulate and write the outputs of one scenario (out_dir None: write nothing).
 
     A scenario that validates but cannot be built (bad waypoints, an estimator
-    that refuses its settings) raises ScenarioError naming `source`, before any
-    output is written.
-    """
-    from unimoto.harness.output.recording import write_recording
+    that refuses its settings, a plugin factory that does not import, call or conform)
+    raises ScenarioError naming `source`, before any output is written.
 
+    controller / estimator: an object to use in place of the scenario's (a plugin passed
+    from Python, unimoto.harness.plugins' protocols); the scenario still fixes the rest
+    (for an estimator object, the sensors of `estimator.measure`, which must not be
+    kind none).
+    """
     name = scenario.name or "run"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    json_path = out_dir / f"{name}.json"
-    rrd_path = out_dir / f"{name}.rrd"
-    npz_path = out_dir / f"{name}.npz"
+    where = source or name
+    paths = None
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        paths = (out_dir / f"{name}.json", out_dir / f"{name}.rrd", out_dir / f"{name}.npz")
     wall0 = time.perf_counter()
     try:
-        setup = build(scenario, plants)
+        setup = build(scenario, plants, source=where)
     except (ValueError, EstimatorError) as exc:
-        raise ScenarioError(f"{source or name}: {exc}") from None
+        raise ScenarioError(f"{where}: {exc}") from None
+    _substitute(setup, controller, estimator, where=where)
     old_err = np.seterr(all="ignore")
     try:
         loop = simulate(scenario, setup, stop=stop, progress=progress)
@@ -81,12 +146,14 @@ def run(
             f"unobservable with measured channels [{chans}]: {names} "
             "(the observability matrix of the linearized model is rank deficient)"
         )
+    plugins = _plugin_records(setup, arrays)
     metrics: dict[str, Any] = {
         "scenario": name,
         "vehicle": scenario.vehicle,
         "plant": scenario.plant.kind,
-        "controller": scenario.controller.kind,
-        "estimator": scenario.estimator.kind,
+        "controller": "plugin" if "controller" in plugins else scenario.controller.kind,
+        "estimator": "plugin" if "estimator" in plugins else scenario.estimator.kind,
+        **({"plugins": plugins} if plugins else {}),
         "seed": scenario.seed,
         "status": loop.status,
         "message": loop.message,
@@ -97,9 +164,16 @@ def run(
         "riccati": metrics_mod.riccati_metrics(arrays),
         **_outcome_extras(loop),
         "warnings": warnings,
-        "recording": str(rrd_path),
-        "arrays": str(npz_path),
+        "recording": str(paths[1]) if paths else None,
+        "arrays": str(paths[2]) if paths else None,
     }
+    if paths is None:
+        metrics["wall_time_s"] = time.perf_counter() - wall0
+        metrics["timing"] = {"loop_s": loop.loop_wall_s, **loop.stage_s}
+        return Outcome(metrics_mod.clean(metrics), None, None, None, arrays)
+    from unimoto.harness.output.recording import write_recording
+
+    json_path, rrd_path, npz_path = paths
     rec_s = write_recording(
         rrd_path, arrays, scenario_yaml=to_yaml(scenario), metrics=metrics_mod.clean(metrics)
     )
@@ -109,6 +183,46 @@ def run(
     metrics = metrics_mod.clean(metrics)
     write_text_atomic(json_path, json.dumps(metrics, indent=2) + "\n")
     return Outcome(metrics, json_path, rrd_path, npz_path, arrays)
+
+
+def _substitute(
+    setup: Setup, controller: object | None, estimator: object | None, *, where: str
+) -> None:
+    """Put objects passed from Python in place of the built controller / estimator."""
+    from unimoto.harness.plugins import object_name, wrap_controller, wrap_estimator
+
+    if controller is not None:
+        setup.controller = wrap_controller(
+            controller,
+            name=object_name(controller),
+            n_inputs=setup.model.m,
+            where=f"{where}: controller",
+        )
+    if estimator is not None:
+        if setup.estimator is None:
+            raise ScenarioError(
+                f"{where}: estimator: an estimator object needs the scenario's sensors "
+                "(estimator.kind other than none, with estimator.measure)"
+            )
+        setup.estimator = wrap_estimator(
+            estimator,
+            name=object_name(estimator),
+            n_states=setup.model.n,
+            where=f"{where}: estimator",
+        )
+
+
+def _plugin_records(setup: Setup, arrays: RunArrays) -> dict[str, Any]:
+    """What the metrics say of each plugin: factory (or object), params, diagnostic names."""
+    from unimoto.harness.plugins import ControllerPlugin, EstimatorPlugin
+
+    out: dict[str, Any] = {}
+    for part in (setup.controller, setup.estimator):
+        if isinstance(part, ControllerPlugin | EstimatorPlugin):
+            prefix = f"{part.role}."
+            names = [k[len(prefix) :] for k in arrays.diagnostics if k.startswith(prefix)]
+            out[part.role] = {**part.record, "diagnostics": names}
+    return out
 
 
 def _outcome_extras(loop: LoopResult) -> dict[str, Any]:

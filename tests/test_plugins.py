@@ -122,7 +122,7 @@ def test_plugin_exception_names_plugin_method_and_time(plugin_dir: Path) -> None
     with pytest.raises(PluginError) as err:
         c(3.0, Belief.exact(np.zeros(3)), None)  # type: ignore[arg-type]
     assert err.value.method == "__call__" and err.value.plugin == "userplug:make"
-    assert "RuntimeError: boom at t = 3.000 s" in str(err.value)
+    assert str(err.value) == "controller plugin userplug:make: __call__ raised RuntimeError: boom"
 
 
 def test_wrong_input_shape_is_a_plugin_error(plugin_dir: Path, ctx: ControllerContext) -> None:

@@ -215,12 +215,23 @@ def updated_baseline(results: dict[str, dict[str, Any]], base: dict[str, Any]) -
         for kind in COMPARED:
             if kind in m:
                 entry[kind] = m[kind]
+        if m.get("plugins"):
+            entry["plugins"] = plugin_names(m)
         for key in ("tolerance", "compare", "ceiling"):
             if key in old.get(name, {}):
                 entry[key] = old[name][key]
         out["scenarios"][name] = entry
     out["scenarios"] = dict(sorted(out["scenarios"].items()))
     return out
+
+
+def plugin_names(m: dict[str, Any]) -> dict[str, Any]:
+    """Each plugin of a run's metrics by its factory (or object) and params: what the
+    baseline records of it, so that the figure it holds names the method that gave it."""
+    keep = ("factory", "object", "params")
+    return {
+        role: {k: rec[k] for k in keep if k in rec} for role, rec in m.get("plugins", {}).items()
+    }
 
 
 def read_baseline(path: Path, *, required: bool) -> dict[str, Any]:
@@ -266,6 +277,11 @@ def print_table(results: dict[str, dict[str, Any]], base: dict[str, Any]) -> Non
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for r in rows:
         print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
+    for name, m in sorted(results.items()):
+        for role, rec in plugin_names(m).items():
+            params = ", ".join(f"{k}={v}" for k, v in (rec.get("params") or {}).items())
+            label = rec.get("factory") or rec.get("object")
+            print(f"{name}: {role} plugin {label}" + (f" ({params})" if params else ""))
 
 
 def run_suite(

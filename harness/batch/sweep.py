@@ -335,8 +335,19 @@ def sweep(
         raise ScenarioError("--seeds must be at least 1")
     base = load(scenario, overrides)  # validates the file and the --set overrides up front
     cells = make_cells(grids)
+    checked = PlantCache()
     for c in cells:  # validate every cell before running any
-        load(scenario, [*overrides, *cell_overrides(c)])
+        scn = load(scenario, [*overrides, *cell_overrides(c)])
+        if "plugin" in (scn.controller.kind, scn.estimator.kind):
+            # A plugin is imported and built here too: a factory that does not import,
+            # raises on this cell's params or does not conform stops the sweep (exit 2).
+            from unimoto.harness.build import build
+            from unimoto.models.errors import EstimatorError
+
+            try:
+                build(scn, checked, source=str(scenario))
+            except (ValueError, EstimatorError) as exc:
+                raise ScenarioError(f"{scenario}: {exc}") from None
     # Workers (a process pool, Ray workers) may not share this process's working directory.
     scenario, out_dir = scenario.resolve(), out_dir.resolve()
     job_list = make_jobs(base.name or scenario.stem, base.seed, cells, seeds)

@@ -51,6 +51,8 @@ class RunArrays:
     feasible, singular: (N,) bool flags per step.
     body_pos: (N x nbody x 3) world positions, body_quat: (N x nbody x 4) wxyz, or None
       (the model plant has no bodies).
+    diagnostics: a plugin's per-step diagnostics, (N,) each, keyed "<role>.<name>"
+      (role controller or estimator; nan at steps it did not report the name).
     """
 
     state_names: tuple[str, ...]
@@ -72,6 +74,7 @@ class RunArrays:
     body_names: tuple[str, ...] = ()
     geoms: list[GeomVisual] = field(default_factory=list)
     angle_states: tuple[int, ...] = ()
+    diagnostics: dict[str, FloatArray] = field(default_factory=dict)
 
     @staticmethod
     def allocate(
@@ -138,6 +141,7 @@ class RunArrays:
             body_names=self.body_names,
             geoms=self.geoms,
             angle_states=self.angle_states,
+            diagnostics={k: v[:count] for k, v in self.diagnostics.items()},
         )
 
 
@@ -157,6 +161,8 @@ _ARRAY_FIELDS = (
     "body_pos",
     "body_quat",
 )
+# The .npz key prefix of a diagnostic series ("diag__controller.e_x").
+_DIAG = "diag__"
 
 
 def save_arrays(path: str | Path, arrays: RunArrays) -> None:
@@ -168,6 +174,7 @@ def save_arrays(path: str | Path, arrays: RunArrays) -> None:
     data["input_names"] = np.array(arrays.input_names)
     data["body_names"] = np.array(arrays.body_names)
     data["angle_states"] = np.array(arrays.angle_states, dtype=np.intp)
+    data.update({_DIAG + k: v for k, v in arrays.diagnostics.items()})
     with open(path, "wb") as fh:
         np.savez_compressed(fh, **data)  # type: ignore[arg-type]
 
@@ -181,6 +188,7 @@ def load_arrays(path: str | Path) -> RunArrays:
             input_names=tuple(str(s) for s in z["input_names"]),
             body_names=tuple(str(s) for s in z["body_names"]),
             angle_states=tuple(int(i) for i in z["angle_states"]) if "angle_states" in z else (),
+            diagnostics={k[len(_DIAG) :]: z[k] for k in z.files if k.startswith(_DIAG)},
             **get,  # type: ignore[arg-type]
         )
 

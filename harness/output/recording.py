@@ -17,6 +17,7 @@ Entity layout (timeline ``sim_time``, a duration in seconds):
   /inputs/<name>/{applied,reference}         Scalars (applied u, feedforward u_ref)
   /velocity/{x_dot,y_dot}/{true,estimate}    Scalars [m/s]
   /riccati/{rho_used,feasible,solve_us}      Scalars (feasible as 0 / 1)
+  /plugins/<role>/<name>            Scalars: a plugin's diagnostics (controller, estimator)
   /docs/scenario, /docs/metrics     TextDocuments (resolved YAML, metrics JSON)
 
 Every time series goes out with one ``send_columns`` call; nothing is logged per step.
@@ -389,6 +390,9 @@ def _log_series(
         name="feasible",
     )
     _send_scalars(rec, "/riccati/solve_us", t, arrays.solve_us, color=GREY, name="solve [us]")
+    for key, series in arrays.diagnostics.items():
+        path = f"/plugins/{key.replace('.', '/', 1)}"
+        _send_scalars(rec, path, t, series, color=BLUE, name=key.partition(".")[2])
 
 
 def build_blueprint(arrays: RunArrays) -> rrb.Blueprint:
@@ -446,6 +450,12 @@ def build_blueprint(arrays: RunArrays) -> rrb.Blueprint:
         panel("inputs", [f"/inputs/{n}" for n in arrays.input_names]),
         panel("velocity", ["/velocity/x_dot", "/velocity/y_dot"]),
         panel("riccati", ["/riccati/rho_used", "/riccati/feasible", "/riccati/solve_us"]),
+    ]
+    if arrays.diagnostics:  # a plugin's own series, "role.name" -> /plugins/role/name
+        tabs.append(
+            panel("plugins", [f"/plugins/{k.replace('.', '/', 1)}" for k in arrays.diagnostics])
+        )
+    tabs += [
         rrb.Horizontal(
             rrb.TextDocumentView(origin="/docs/scenario", name="scenario"),
             rrb.TextDocumentView(origin="/docs/metrics", name="metrics"),
