@@ -245,8 +245,8 @@ class _Run:
         z, idx = sensors.measure(x, k, self.rng_sensors)
         belief: Belief = self.timed("estimator_s", lambda: est.update(z, idx))
         a.x_hat[k] = belief.x
-        if self.est_diag is not None:
-            self.est_diag.record(k, est.last_diagnostics)  # type: ignore[union-attr]
+        if self.est_diag is not None and isinstance(est, EstimatorPlugin):
+            self.est_diag.record(k, est.last_diagnostics)
         if belief.velocity is not None:
             a.vel_hat[k] = belief.velocity
         if not np.all(np.isfinite(belief.x)):
@@ -267,8 +267,8 @@ class _Run:
             "controller_s", lambda: np.asarray(ctrl(t, belief, self.ref), dtype=np.float64)
         )
         info = ctrl.info
-        if self.ctrl_diag is not None:
-            self.ctrl_diag.record(k, ctrl.last_diagnostics)  # type: ignore[attr-defined]
+        if self.ctrl_diag is not None and isinstance(ctrl, ControllerPlugin):
+            self.ctrl_diag.record(k, ctrl.last_diagnostics)
         a.rho_used[k] = info.rho_used
         a.solve_us[k] = info.solve_us
         a.feasible[k] = info.feasible
