@@ -15,9 +15,11 @@ v_r T along the path), and the speed is the one that reaches G in T seconds,
 
 which makes a vehicle that lags behind its reference catch up and one ahead of it wait
 (classic pure pursuit fixes the speed and follows the path alone; it would drift along
-the path and its time-indexed error would grow without bound). On a circle pure pursuit
-is exact: a vehicle on the circle aiming at a point on it has kappa = 1/R. Heading is not
-fed back; it follows the arc.
+the path and its time-indexed error would grow without bound). On a circle of radius R
+a vehicle on it aiming at a point on it has kappa = 1/R exactly, but the chord to G is
+shorter than the arc v_r T, so v = d / T runs slow until the vehicle lags by
+s - v_r T, where 2 R sin(s / 2R) = v_r T: 1.3 mm for R = 2 m, v_r T = 0.5 m. Heading is
+not fed back; it follows the arc.
 
 Use it from a scenario (examples/ on PYTHONPATH):
 
