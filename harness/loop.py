@@ -159,6 +159,9 @@ class _Run:
         )
         self.arrays.body_names = plant.body_names
         self.arrays.geoms = plant.geoms
+        self._allocate_checks()
+        # The prediction the next update starts from (the reset belief, then each predict's).
+        self.prior: Belief | None = None
         seeds = np.random.SeedSequence(scn.seed).spawn(3)
         self.rng_sensors = np.random.default_rng(seeds[0])
         self.rng_disturbance = np.random.default_rng(seeds[1])
@@ -186,6 +189,22 @@ class _Run:
             DiagnosticSeries("estimator", est.name, n) if isinstance(est, EstimatorPlugin) else None
         )
 
+    def _allocate_checks(self) -> None:
+        """Arrays for the consistency check (with an estimator) and the attenuation check
+        (with a Riccati controller: one that has a Q), and their static inputs."""
+        model, a, ctrl = self.setup.model, self.arrays, self.setup.controller
+        Q = getattr(ctrl, "Q", None)
+        riccati = isinstance(Q, np.ndarray) and Q.shape == (model.n, model.n)
+        estimate = self.setup.estimator is not None and self.setup.sensors is not None
+        a.allocate_checks(estimate=estimate, riccati=riccati)
+        if riccati:
+            L = getattr(ctrl, "L", None)
+            a.ctrl_Q = np.array(Q, dtype=np.float64)
+            a.ctrl_L = None if L is None else np.array(L, dtype=np.float64)
+        if estimate:
+            assert self.setup.sensors is not None
+            a.meas_std = self.setup.sensors.noise_std_by_state(model.n)
+
     def timed(self, stage: str, call: Callable[[], Any]) -> Any:
         c0 = time.perf_counter()
         try:
@@ -205,7 +224,7 @@ class _Run:
         self.setup.controller.reset(u0)
         if self.setup.estimator is not None:
             P0 = np.eye(model.n) * scn.estimator.initial_std**2
-            self.setup.estimator.reset(x_ref0, P0)
+            self.prior = _belief_or_none(self.setup.estimator.reset(x_ref0, P0))
         self.u_prev = u0
 
     def sample(self, k: int, t: float) -> np.ndarray:
@@ -243,8 +262,15 @@ class _Run:
             return Belief.exact(x, velocity=a.vel[k])
         assert sensors is not None and a.x_hat is not None and a.vel_hat is not None
         z, idx = sensors.measure(x, k, self.rng_sensors)
+        if a.P_hat is not None and a.z_meas is not None:  # what NIS needs: prior, z
+            if self.prior is not None:
+                a.x_prior[k] = self.prior.x  # type: ignore[index]
+                a.P_prior[k] = self.prior.P  # type: ignore[index]
+            a.z_meas[k, idx] = z
         belief: Belief = self.timed("estimator_s", lambda: est.update(z, idx))
         a.x_hat[k] = belief.x
+        if a.P_hat is not None:
+            a.P_hat[k] = belief.P
         if self.est_diag is not None and isinstance(est, EstimatorPlugin):
             self.est_diag.record(k, est.last_diagnostics)
         if belief.velocity is not None:
@@ -273,6 +299,10 @@ class _Run:
         a.solve_us[k] = info.solve_us
         a.feasible[k] = info.feasible
         a.singular[k] = info.singular
+        if a.P_ctrl is not None and info.P is not None:  # what the attenuation check needs
+            a.P_ctrl[k] = info.P
+            a.A_lin[k] = info.A  # type: ignore[index]
+            a.B_lin[k] = info.B  # type: ignore[index]
         if not np.all(np.isfinite(u)):
             return Failure("diverged", "controller returned a non-finite input", t)
         a.u[k] = u
@@ -293,7 +323,9 @@ class _Run:
         if est is not None:
             assert sensors is not None
             u_pred = sensors.input_for_prediction(u, plant.measured_input(), k, self.rng_odometry)
-            self.timed("estimator_s", lambda: est.predict(u_pred, self.dt))
+            self.prior = _belief_or_none(
+                self.timed("estimator_s", lambda: est.predict(u_pred, self.dt))
+            )
         self.u_prev = u
 
     def step(self, k: int) -> Failure | None:
@@ -368,6 +400,11 @@ def simulate(
         loop_wall_s=loop_wall,
         stage_s=run.spent,
     )
+
+
+def _belief_or_none(b: object) -> Belief | None:
+    """b when an estimator returned a Belief (the contract), else None (no NIS then)."""
+    return b if isinstance(b, Belief) else None
 
 
 def _progress_bar(total: int, desc: str) -> Any:

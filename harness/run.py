@@ -2,7 +2,10 @@
 
 `run(scenario=..., out_dir=...)` always leaves three files behind, each written
 under a temporary name and renamed when complete: the recording (.rrd), the
-arrays (.npz) and, last, the metrics (.json). A run that fails (the vehicle
+arrays (.npz) and, last, the metrics (.json). The folder is checked before the
+run (harness/output/atomic.py: check_out_dir), and a previous .json of the same
+name is removed before the new .rrd is written, so a .json on disk always means
+that its .rrd and .npz are whole, even after a kill -9. A run that fails (the vehicle
 falls, the Riccati equation is infeasible with on_infeasible: error, the state
 goes NaN, a plugin raises, the process is interrupted) still writes all three, and
 the metrics say what happened. With out_dir None nothing is written: the Outcome
@@ -27,7 +30,14 @@ from unimoto.harness.build import Setup, build
 from unimoto.harness.loop import LoopResult, StopFlag, simulate
 from unimoto.harness.output import metrics as metrics_mod
 from unimoto.harness.output.arrays import RunArrays, save_arrays
-from unimoto.harness.output.atomic import write_atomic, write_text_atomic
+from unimoto.harness.output.assessment import assess
+from unimoto.harness.output.atomic import (
+    check_out_dir,
+    remove_stale_parts,
+    write_atomic,
+    write_text_atomic,
+)
+from unimoto.harness.output.provenance import fingerprint
 from unimoto.harness.plants.cache import PlantCache
 from unimoto.harness.scenario import Scenario, to_yaml
 from unimoto.models.base import FloatArray
@@ -122,14 +132,20 @@ def run(
     where = source or name
     paths = None
     if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
+        check_out_dir(out_dir)
         paths = (out_dir / f"{name}.json", out_dir / f"{name}.rrd", out_dir / f"{name}.npz")
     wall0 = time.perf_counter()
     try:
         setup = build(scenario, plants, source=where)
+        _check_start(scenario, setup)
     except (ValueError, EstimatorError) as exc:
         raise ScenarioError(f"{where}: {exc}") from None
     _substitute(setup, controller, estimator, where=where)
+    if paths is not None:
+        assert out_dir is not None
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for p in paths:
+            remove_stale_parts(p)  # left by a run of this name that was killed
     old_err = np.seterr(all="ignore")
     try:
         loop = simulate(scenario, setup, stop=stop, progress=progress)
@@ -137,6 +153,11 @@ def run(
         np.seterr(**old_err)
     arrays = loop.arrays
     m = metrics_mod.tracking_metrics(setup.model, arrays, duration=scenario.duration)
+    scenario_yaml = to_yaml(scenario)
+    ctrl = setup.controller
+    assessed = assess(
+        arrays, u_min=getattr(ctrl, "u_min", None), u_max=getattr(ctrl, "u_max", None)
+    )
     warnings: list[str] = []
     obs = loop.observability
     if obs and obs["unobservable"]:
@@ -162,10 +183,12 @@ def run(
         "wall_time_s": time.perf_counter() - wall0,
         **m,
         "riccati": metrics_mod.riccati_metrics(arrays),
+        **assessed.entries,
         **_outcome_extras(loop),
         "warnings": warnings,
         "recording": str(paths[1]) if paths else None,
         "arrays": str(paths[2]) if paths else None,
+        "provenance": fingerprint(scenario_yaml),
     }
     if paths is None:
         metrics["wall_time_s"] = time.perf_counter() - wall0
@@ -174,8 +197,14 @@ def run(
     from unimoto.harness.output.recording import write_recording
 
     json_path, rrd_path, npz_path = paths
+    # Until the new .json, no .json: a reader never pairs an old one with new files.
+    json_path.unlink(missing_ok=True)
     rec_s = write_recording(
-        rrd_path, arrays, scenario_yaml=to_yaml(scenario), metrics=metrics_mod.clean(metrics)
+        rrd_path,
+        arrays,
+        scenario_yaml=scenario_yaml,
+        metrics=metrics_mod.clean(metrics),
+        series=assessed.series,
     )
     write_atomic(npz_path, lambda tmp: save_arrays(tmp, arrays))
     metrics["wall_time_s"] = time.perf_counter() - wall0
@@ -183,6 +212,24 @@ def run(
     metrics = metrics_mod.clean(metrics)
     write_text_atomic(json_path, json.dumps(metrics, indent=2) + "\n")
     return Outcome(metrics, json_path, rrd_path, npz_path, arrays)
+
+
+def _check_start(scn: Scenario, setup: Setup) -> None:
+    """EstimatorError when the H-infinity Kalman filter refuses its initial covariance.
+
+    The loop resets the filter at t = 0 with P0 = initial_std^2 I; a theta too large for
+    that P0 is a setting no run can use (bad input), so it is refused here, before any
+    output, instead of ending a run at t = 0.
+    """
+    from unimoto.estimators.hinf_kf import HInfinityKF
+
+    est = setup.estimator
+    if isinstance(est, HInfinityKF) and est.theta > 0.0:
+        n = setup.model.n
+        try:
+            est.reset(np.zeros(n), np.eye(n) * scn.estimator.initial_std**2)
+        except EstimatorError as exc:
+            raise EstimatorError(f"estimator.theta: {exc}") from None
 
 
 def _substitute(

@@ -162,7 +162,14 @@ def test_inspect_and_plot_commands(tmp_path: Path) -> None:
     res = cli("plot", str(tmp_path / "o" / "look.json"), cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     pngs = sorted(p.name for p in (tmp_path / "o").glob("*.png"))
-    assert pngs == ["look_errors.png", "look_inputs.png", "look_path.png", "look_states.png"]
+    assert pngs == [
+        "look_attenuation.png",  # an H-infinity run: the check of eq. 7.112
+        "look_errors.png",
+        "look_inputs.png",
+        "look_path.png",
+        "look_path_frame.png",
+        "look_states.png",
+    ]
     res = cli("inspect", str(tmp_path / "missing.rrd"), cwd=tmp_path)
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1
 

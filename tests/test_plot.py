@@ -6,12 +6,16 @@ from pathlib import Path
 
 import matplotlib.image as mpimg
 import numpy as np
+import pytest
 
 from unimoto.harness.output.arrays import RunArrays
 from unimoto.harness.output.plot import (
+    CHECK_KINDS,
     KINDS,
+    check_figures,
     errors_figure,
     figure_pixels,
+    inputs_figure,
     path_figure,
     plot_run,
     states_figure,
@@ -47,8 +51,9 @@ def make_arrays(n_steps: int = 300, *, seed: int = 0, estimate: bool = True) -> 
 def test_four_pngs_with_expected_pixel_sizes(tmp_path: Path) -> None:
     a = make_arrays()
     paths = plot_run(a, out_dir=tmp_path / "plots", stem="circle", title="circle")
-    assert [p.name for p in paths] == [f"circle_{k}.png" for k in KINDS]
-    for kind, p in zip(KINDS, paths, strict=True):
+    kinds = (*KINDS, "path_frame")  # no filter covariance, no Riccati P: no other checks
+    assert [p.name for p in paths] == [f"circle_{k}.png" for k in kinds]
+    for kind, p in zip(kinds, paths, strict=True):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         img = mpimg.imread(p)
         assert img.shape[:2] == figure_pixels(kind, a), kind
@@ -95,3 +100,58 @@ def test_states_and_errors_hold_the_run() -> None:
     e = errors_figure(a).axes[2].get_lines()[0].get_ydata()
     np.testing.assert_array_equal(e, wrap_angle(a.x[:, 2] - a.x_ref[:, 2]))
     assert np.max(np.abs(e)) < 0.2  # the 2 pi jump in the true heading is wrapped away
+
+
+def with_checks(a: RunArrays) -> RunArrays:
+    """make_arrays' run with a filter covariance, measurements and a Riccati P, A, B."""
+    rng = np.random.default_rng(9)
+    N, n = len(a.t), 3
+    a.allocate_checks(estimate=True, riccati=True)
+    assert a.P_hat is not None and a.P_prior is not None and a.z_meas is not None
+    assert a.x_prior is not None and a.x_hat is not None
+    assert a.P_ctrl is not None and a.A_lin is not None and a.B_lin is not None
+    a.P_hat[:] = np.eye(n) * 1e-4
+    a.P_prior[:] = np.eye(n) * 1e-4
+    a.x_prior[:] = a.x_hat
+    a.z_meas[:, :2] = a.x[:, :2] + 0.01 * rng.standard_normal((N, 2))
+    a.meas_std = np.array([0.01, 0.01, np.nan])
+    a.P_ctrl[:-1] = np.eye(n)
+    a.A_lin[:-1] = 0.0
+    a.B_lin[:-1] = np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])
+    a.ctrl_Q = np.eye(n) * 10.0
+    return a
+
+
+def test_every_axis_has_a_unit_and_every_line_a_legend_entry() -> None:
+    a = with_checks(make_arrays())
+    figs = [path_figure(a), states_figure(a), errors_figure(a), inputs_figure(a)]
+    checks = check_figures(a)
+    assert list(checks) == list(CHECK_KINDS)
+    for fig in figs + list(checks.values()):
+        for ax in fig.axes:
+            assert "[" in ax.get_ylabel() and "]" in ax.get_ylabel(), ax.get_ylabel()
+            legend = ax.get_legend()
+            assert legend is not None
+            shown = {t.get_text() for t in legend.get_texts()}
+            for ln in ax.get_lines():
+                label = ln.get_label()
+                # a line without an entry is only the second edge of a band already named
+                assert label in shown or (label == "_nolegend_" and "95 % band" in shown)
+    # reference and true told apart by line style, not only colour
+    for fig in (path_figure(a), states_figure(a)):
+        lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
+        assert lines["reference"].get_linestyle() != lines["true"].get_linestyle()
+    assert "true - reference" in errors_figure(a)._suptitle.get_text()  # type: ignore[union-attr]
+    labels = [ax.get_legend().get_texts()[0].get_text() for ax in checks["path_frame"].axes]
+    assert "left of the path +" in labels[0] and "behind the reference point +" in labels[2]
+
+
+def test_check_figures_draw_the_run_s_series() -> None:
+    a = with_checks(make_arrays(seed=3))
+    checks = check_figures(a)
+    nees = {ln.get_label(): ln.get_ydata() for ln in checks["consistency"].axes[0].get_lines()}
+    (key,) = [k for k in nees if k.startswith("NEES")]
+    e = a.x_hat - a.x  # type: ignore[operator]
+    np.testing.assert_allclose(nees[key], np.sum(e**2, axis=1) / 1e-4, rtol=1e-9)
+    band = nees["95 % band"]
+    assert band[0] == pytest.approx(0.2157952826, rel=1e-8)  # chi2(3).ppf(0.025)

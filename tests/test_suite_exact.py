@@ -79,3 +79,15 @@ def test_a_baseline_without_fingerprint_is_compared_as_before() -> None:
     del base["fingerprint"]
     assert findings(results(1 + 1e-6), base) == []
     assert "records none" in fingerprint_lines(results(1.0), base)[0]
+
+
+def test_an_updated_baseline_records_the_fingerprint_and_the_hashes() -> None:
+    from unimoto.harness.batch.suite import updated_baseline
+
+    res = results(1.0, sha="cc")
+    res["circle"]["path_rmse"] = {"cross_track": 1e-3}
+    tree = updated_baseline(res, {"scenarios": {}})
+    assert tree["fingerprint"] == FP
+    entry = tree["scenarios"]["circle"]
+    assert entry["scenario_sha256"] == "cc" and entry["path_rmse"] == {"cross_track": 1e-3}
+    assert exact_scenarios(res, tree) == {"circle"}

@@ -46,7 +46,11 @@ from unimoto.models.errors import ScenarioError
 
 DEFAULT_RTOL = 0.10
 DEFAULT_ATOL = 1e-5
-COMPARED = ("rmse", "estimation_rmse")
+# The figure groups held against the baseline (docs/metrics.md, "What the suite compares").
+COMPARED = ("rmse", "estimation_rmse", "path_rmse", "consistency", "attenuation")
+# Their prefixes in the printed table.
+_LABEL = {"rmse": "", "estimation_rmse": "est.", "path_rmse": "path.", "consistency": "cons.",
+          "attenuation": "att."}  # fmt: skip
 
 
 def find_scenarios(paths: Iterable[Path]) -> list[Path]:
@@ -222,7 +226,21 @@ def updated_baseline(results: dict[str, dict[str, Any]], base: dict[str, Any]) -
                 entry[key] = old[name][key]
         out["scenarios"][name] = entry
     out["scenarios"] = dict(sorted(out["scenarios"].items()))
-    return out
+    return with_provenance(out, results)
+
+
+def with_provenance(tree: dict[str, Any], results: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """The baseline tree with the runs' ENVIRONMENT fingerprint and each rewritten
+    entry's scenario hash (harness/batch/exactness.py)."""
+    from unimoto.harness.batch.exactness import baseline_provenance
+
+    env, hashes = baseline_provenance(results)
+    if env is not None:
+        tree = {"fingerprint": env, **{k: v for k, v in tree.items() if k != "fingerprint"}}
+    for name, h in hashes.items():
+        if name in tree["scenarios"]:
+            tree["scenarios"][name]["scenario_sha256"] = h
+    return tree
 
 
 def plugin_names(m: dict[str, Any]) -> dict[str, Any]:
@@ -260,7 +278,7 @@ def print_table(results: dict[str, dict[str, Any]], base: dict[str, Any]) -> Non
                 change = "-"
                 if ref and value is not None:
                     change = f"{100.0 * (value - ref) / ref:+.1f}%"
-                label = state if kind == "rmse" else f"est.{state}"
+                label = f"{_LABEL.get(kind, kind + '.')}{state}"
                 rows.append(
                     (
                         name if first else "",
@@ -334,11 +352,25 @@ def run_suite(
         write_text_atomic(baseline, json.dumps(new, indent=2, sort_keys=False) + "\n")
         print(f"baseline written: {baseline} ({len(results)} scenarios)")
         return 0
-    findings = compare(results, base)
-    for finding in findings:
-        print(f"REGRESSION {finding.line()}")
+    lines = [f.line() for f in compare(results, base)] + exact_lines(results, base)
+    for line in lines:
+        print(f"REGRESSION {line}")
     print(
-        f"{len(results)} scenarios, {len(findings)} regression"
-        f"{'' if len(findings) == 1 else 's'} against {baseline}"
+        f"{len(results)} scenarios, {len(lines)} regression"
+        f"{'' if len(lines) == 1 else 's'} against {baseline}"
     )
-    return 1 if findings else 0
+    return 1 if lines else 0
+
+
+def exact_lines(results: dict[str, dict[str, Any]], base: dict[str, Any]) -> list[str]:
+    """Print whether the fingerprint matches the baseline's (and which fields differ) and
+    which scenarios changed; return the regressions of the exact comparison."""
+    from unimoto.harness.batch.exactness import (
+        changed_scenario_lines,
+        exact_findings,
+        fingerprint_lines,
+    )
+
+    for line in fingerprint_lines(results, base) + changed_scenario_lines(results, base):
+        print(line)
+    return [f.line() for f in exact_findings(results, base, COMPARED)]

@@ -53,6 +53,17 @@ class RunArrays:
       (the model plant has no bodies).
     diagnostics: a plugin's per-step diagnostics, (N,) each, keyed "<role>.<name>"
       (role controller or estimator; nan at steps it did not report the name).
+
+    For the consistency and attenuation checks (docs/metrics.md), None where they do
+    not apply:
+    P_hat: (N x n x n) the estimator's covariance after the update at each step.
+    x_prior, P_prior: (N x n), (N x n x n) the prediction the update at each step began
+      from (the reset belief at step 0).
+    z_meas: (N x n) the measurements fused at each step, nan for states not measured then.
+    meas_std: (n,) the sensors' noise std per state (nan: not measured); R = diag(std^2).
+    P_ctrl, A_lin, B_lin: (N x n x n), (N x n x n), (N x n x m) the Riccati solution and
+      the linearization the controller's feedback used at each step (nan before a solve).
+    ctrl_Q: (n x n) the controller's Q; ctrl_L: (n x k) its L (None: I).
     """
 
     state_names: tuple[str, ...]
@@ -75,6 +86,16 @@ class RunArrays:
     geoms: list[GeomVisual] = field(default_factory=list)
     angle_states: tuple[int, ...] = ()
     diagnostics: dict[str, FloatArray] = field(default_factory=dict)
+    P_hat: FloatArray | None = None
+    x_prior: FloatArray | None = None
+    P_prior: FloatArray | None = None
+    z_meas: FloatArray | None = None
+    meas_std: FloatArray | None = None
+    P_ctrl: FloatArray | None = None
+    A_lin: FloatArray | None = None
+    B_lin: FloatArray | None = None
+    ctrl_Q: FloatArray | None = None
+    ctrl_L: FloatArray | None = None
 
     @staticmethod
     def allocate(
@@ -142,7 +163,23 @@ class RunArrays:
             geoms=self.geoms,
             angle_states=self.angle_states,
             diagnostics={k: v[:count] for k, v in self.diagnostics.items()},
+            **{k: cut(getattr(self, k)) for k in _CHECK_SERIES},
+            **{k: getattr(self, k) for k in _CHECK_STATIC},
         )
+
+    def allocate_checks(self, *, estimate: bool, riccati: bool) -> None:
+        """Allocate (nan) the per-step arrays of the consistency check (estimate) and of
+        the attenuation check (riccati) for the N samples of this run."""
+        N, n, m = len(self.t), len(self.state_names), len(self.input_names)
+        if estimate:
+            self.P_hat = np.full((N, n, n), np.nan)
+            self.x_prior = np.full((N, n), np.nan)
+            self.P_prior = np.full((N, n, n), np.nan)
+            self.z_meas = np.full((N, n), np.nan)
+        if riccati:
+            self.P_ctrl = np.full((N, n, n), np.nan)
+            self.A_lin = np.full((N, n, n), np.nan)
+            self.B_lin = np.full((N, n, m), np.nan)
 
 
 _ARRAY_FIELDS = (
@@ -161,6 +198,10 @@ _ARRAY_FIELDS = (
     "body_pos",
     "body_quat",
 )
+# Per-step arrays (trimmed with the run) and static ones of the consistency and
+# attenuation checks.
+_CHECK_SERIES = ("P_hat", "x_prior", "P_prior", "z_meas", "P_ctrl", "A_lin", "B_lin")
+_CHECK_STATIC = ("meas_std", "ctrl_Q", "ctrl_L")
 # The .npz key prefix of a diagnostic series ("diag__controller.e_x").
 _DIAG = "diag__"
 
@@ -168,7 +209,9 @@ _DIAG = "diag__"
 def save_arrays(path: str | Path, arrays: RunArrays) -> None:
     """Write the run's arrays to an .npz (float64 kept exactly); geoms are not stored."""
     data: dict[str, np.ndarray] = {
-        k: getattr(arrays, k) for k in _ARRAY_FIELDS if getattr(arrays, k) is not None
+        k: getattr(arrays, k)
+        for k in _ARRAY_FIELDS + _CHECK_SERIES + _CHECK_STATIC
+        if getattr(arrays, k) is not None
     }
     data["state_names"] = np.array(arrays.state_names)
     data["input_names"] = np.array(arrays.input_names)
@@ -182,7 +225,10 @@ def save_arrays(path: str | Path, arrays: RunArrays) -> None:
 def load_arrays(path: str | Path) -> RunArrays:
     """Read arrays written by `save_arrays`."""
     with np.load(path) as z:
-        get = {k: (z[k] if k in z.files else None) for k in _ARRAY_FIELDS}
+        get = {
+            k: (z[k] if k in z.files else None)
+            for k in _ARRAY_FIELDS + _CHECK_SERIES + _CHECK_STATIC
+        }
         return RunArrays(
             state_names=tuple(str(s) for s in z["state_names"]),
             input_names=tuple(str(s) for s in z["input_names"]),

@@ -19,6 +19,7 @@ import numpy as np
 
 from unimoto.harness.output import attenuation as att
 from unimoto.harness.output import consistency as cons
+from unimoto.harness.output.arrays import RunArrays, tracking_errors
 from unimoto.harness.output.effort import effort
 from unimoto.harness.output.path_frame import (
     DEFAULT_WINDOW_S,
@@ -214,3 +215,65 @@ def merge(*parts: Assessment) -> Assessment:
         entries.update(p.entries)
         series.update(p.series)
     return Assessment(entries, series)
+
+
+def assess(
+    arrays: RunArrays,
+    *,
+    window_s: float = DEFAULT_WINDOW_S,
+    u_min: FloatArray | None = None,
+    u_max: FloatArray | None = None,
+) -> Assessment:
+    """Every assessment the arrays of a run allow: path frame and effort always, filter
+    consistency with an estimator's covariances, the attenuation check with a Riccati
+    controller's per-step P, A, B. u_min, u_max: the controller's input box, if any."""
+    a = arrays
+    parts = [
+        path_frame_assessment(
+            state_names=a.state_names, t=a.t, x=a.x, x_ref=a.x_ref, window_s=window_s
+        ),
+        effort_assessment(input_names=a.input_names, t=a.t, u=a.u, u_min=u_min, u_max=u_max),
+    ]
+    if (
+        a.x_hat is not None
+        and a.P_hat is not None
+        and a.z_meas is not None
+        and a.x_prior is not None
+        and a.P_prior is not None
+        and a.meas_std is not None
+    ):
+        parts.append(
+            consistency_assessment(
+                state_names=a.state_names,
+                angle_states=a.angle_states,
+                x=a.x,
+                x_hat=a.x_hat,
+                P_hat=a.P_hat,
+                z=a.z_meas,
+                x_prior=a.x_prior,
+                P_prior=a.P_prior,
+                meas_std=a.meas_std,
+            )
+        )
+    if (
+        a.P_ctrl is not None
+        and a.A_lin is not None
+        and a.B_lin is not None
+        and a.ctrl_Q is not None
+    ):
+        parts.append(
+            attenuation_assessment(
+                angle_states=a.angle_states,
+                t=a.t,
+                e=tracking_errors(a),
+                u=a.u,
+                u_ref=a.u_ref,
+                P=a.P_ctrl,
+                A=a.A_lin,
+                B=a.B_lin,
+                Q=a.ctrl_Q,
+                rho=a.rho_used,
+                L=a.ctrl_L,
+            )
+        )
+    return merge(*parts)

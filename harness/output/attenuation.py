@@ -147,7 +147,8 @@ def attenuation_check(
     N = len(t)
     J = max(N - 1, 0)
     P, A, B = (np.asarray(a, dtype=np.float64) for a in (P, A, B))
-    rho_j = np.broadcast_to(np.asarray(rho, dtype=np.float64), (max(len(P), J),))[:J]
+    rho_a = np.asarray(rho, dtype=np.float64)
+    rho_j = np.full(J, float(rho_a)) if rho_a.ndim == 0 else rho_a[:J]
     if J == 0:
         z = np.zeros(N)
         nan = math.nan

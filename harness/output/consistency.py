@@ -60,13 +60,23 @@ def normalized_squares(err: FloatArray, cov: FloatArray) -> FloatArray:
     N = err.shape[0]
     out = np.full(N, np.nan)
     ok = np.all(np.isfinite(err), axis=1) & np.all(np.isfinite(cov), axis=(1, 2))
-    for k in np.flatnonzero(ok):
+    rows = np.flatnonzero(ok)
+    if len(rows) == 0:
+        return out
+    try:  # the whole stack at once; one factor that fails sends it row by row
+        c = np.linalg.cholesky(cov[rows])
+        w = np.linalg.solve(c, err[rows][..., None])[..., 0]  # cov = c c': |c^-1 err|^2
+        out[rows] = np.einsum("ki,ki->k", w, w)
+        return out
+    except np.linalg.LinAlgError:
+        pass
+    for k in rows:
         try:
-            c = np.linalg.cholesky(cov[k])
+            ck = np.linalg.cholesky(cov[k])
         except np.linalg.LinAlgError:
             continue
-        w = np.linalg.solve(c, err[k])  # cov = c c', so err' cov^-1 err = |c^-1 err|^2
-        out[k] = float(w @ w)
+        wk = np.linalg.solve(ck, err[k])
+        out[k] = float(wk @ wk)
     return out
 
 
@@ -93,9 +103,14 @@ def nis(innov: FloatArray, S: FloatArray) -> tuple[FloatArray, np.ndarray]:
     measured = np.isfinite(innov)
     dof = measured.sum(axis=1).astype(np.intp)
     out = np.full(N, np.nan)
-    for k in np.flatnonzero(dof):
-        i = np.flatnonzero(measured[k])
-        out[k] = normalized_squares(innov[k : k + 1, i], S[k : k + 1][:, i][:, :, i])[0]
+    # one batch per pattern of measured channels (a slower sensor changes it step to step)
+    patterns, which = np.unique(measured, axis=0, return_inverse=True)
+    for p, mask in enumerate(patterns):
+        i = np.flatnonzero(mask)
+        rows = np.flatnonzero(which.reshape(-1) == p)
+        if len(i) == 0:
+            continue
+        out[rows] = normalized_squares(innov[np.ix_(rows, i)], S[rows][:, i][:, :, i])
     return out, dof
 
 

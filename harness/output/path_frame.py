@@ -35,6 +35,7 @@ import numpy as np
 from unimoto.models.base import FloatArray, wrap_angle
 
 DEFAULT_WINDOW_S = 2.0  # half-width of the nearest-point search [s of reference]
+_CHUNK = 256  # rows per vectorized block (memory: _CHUNK x 2W candidate segments)
 
 
 @dataclass(frozen=True)
@@ -90,32 +91,41 @@ def path_frame_errors(
     edge = np.zeros(N, dtype=bool)
     if M < 2:
         return PathFrameErrors(ct, he, lag, sn, edge)
-    a_all, ab_all = path[:-1], np.diff(path, axis=0)
+    ab_all = np.diff(path, axis=0)
     len2_all = np.einsum("ij,ij->i", ab_all, ab_all)
     ok = np.all(np.isfinite(pos), axis=1) & np.isfinite(np.asarray(heading, dtype=np.float64))
-    for k in np.flatnonzero(ok):
-        c = int(np.clip(kk[k], 0, M - 1))
-        lo, hi = max(0, c - window), min(M - 1, c + window)  # segments j in [lo, hi)
-        if hi <= lo:
-            lo, hi = max(0, hi - 1), max(1, hi)
-        a, ab, len2 = a_all[lo:hi], ab_all[lo:hi], len2_all[lo:hi]
-        ap = pos[k] - a
+    rows = np.flatnonzero(ok)
+    offsets = np.arange(-window, window)
+    for chunk in np.array_split(rows, max(1, len(rows) // _CHUNK + 1)):
+        if len(chunk) == 0:
+            continue
+        c = np.clip(kk[chunk], 0, M - 1)
+        lo = np.maximum(0, c - window)
+        hi = np.minimum(M - 1, c + window)  # segments j in [lo, hi)
+        j = c[:, None] + offsets[None, :]
+        valid = (j >= lo[:, None]) & (j < hi[:, None])
+        jc = np.clip(j, 0, M - 2)
+        a, ab, len2 = path[jc], ab_all[jc], len2_all[jc]
+        ap = pos[chunk][:, None, :] - a
         with np.errstate(invalid="ignore", divide="ignore"):
-            tau = np.where(len2 > 0.0, np.einsum("ij,ij->i", ap, ab) / len2, 0.0)
+            tau = np.where(len2 > 0.0, np.einsum("kij,kij->ki", ap, ab) / len2, 0.0)
         tau = np.clip(tau, 0.0, 1.0)
-        d = ap - tau[:, None] * ab
-        dist2 = np.einsum("ij,ij->i", d, d)
-        dmin = dist2.min()
-        near = np.flatnonzero(dist2 <= dmin * (1.0 + 1e-12) + 1e-24)
-        jj = near[np.argmin(np.abs(near + lo - c))]
-        j, t = jj + lo, float(tau[jj])
-        h = hp[j] + t * wrap_angle(hp[j + 1] - hp[j])
-        foot = path[j] + t * ab_all[j]
-        ct[k] = -np.sin(h) * (pos[k, 0] - foot[0]) + np.cos(h) * (pos[k, 1] - foot[1])
-        he[k] = wrap_angle(heading[k] - h)
-        sn[k] = s[j] + t * (s[j + 1] - s[j])
-        lag[k] = s[c] - sn[k]
-        edge[k] = (jj == 0 and lo > 0 and t == 0.0) or (
-            jj == hi - lo - 1 and hi < M - 1 and t == 1.0
+        d = ap - tau[..., None] * ab
+        dist2 = np.where(valid, np.einsum("kij,kij->ki", d, d), np.inf)
+        dmin = dist2.min(axis=1, keepdims=True)
+        near = dist2 <= dmin * (1.0 + 1e-12) + 1e-24
+        # among equally near points, the one nearest in index to the reference sample
+        pick = np.argmin(np.where(near, np.abs(offsets)[None, :], np.iinfo(np.intp).max), axis=1)
+        r = np.arange(len(chunk))
+        jj, t = jc[r, pick], tau[r, pick]
+        h = hp[jj] + t * wrap_angle(hp[jj + 1] - hp[jj])
+        foot = path[jj] + t[:, None] * ab_all[jj]
+        dp = pos[chunk] - foot
+        ct[chunk] = -np.sin(h) * dp[:, 0] + np.cos(h) * dp[:, 1]
+        he[chunk] = wrap_angle(np.asarray(heading)[chunk] - h)
+        sn[chunk] = s[jj] + t * (s[jj + 1] - s[jj])
+        lag[chunk] = s[c] - sn[chunk]
+        edge[chunk] = ((jj == lo) & (lo > 0) & (t == 0.0)) | (
+            (jj == hi - 1) & (hi < M - 1) & (t == 1.0)
         )
     return PathFrameErrors(ct, he, lag, sn, edge)

@@ -1,6 +1,9 @@
-"""PNG figures of one run in the seed's style (Figs. 7.2, 7.6-7.9, 7.31-7.32).
+"""PNG figures of one run in the seed's style (Figs. 7.2, 7.6-7.9, 7.31-7.32), and of
+its assessment (filter consistency, path-frame errors, the attenuation check).
 
-Reference red, true blue, estimate green (dashed). Figures are built on
+Reference red dotted, true blue solid, estimate green dashed: told apart by line style
+as well as colour. Every axis carries its unit, every line a legend entry, and the
+error plots say their sign convention. Figures are built on
 `matplotlib.figure.Figure` with the Agg canvas: no pyplot state, no screen.
 Each figure has a fixed size in pixels (`figure_pixels`).
 """
@@ -16,6 +19,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from unimoto.harness.output.arrays import RunArrays, on_reference_branch, tracking_errors
+from unimoto.harness.output.assessment import Assessment, assess
 
 DPI = 100
 PATH_SIZE_IN = (6.0, 6.0)  # [in] width, height of the x-y figure
@@ -24,8 +28,37 @@ ROW_HEIGHT_IN = 1.8  # [in] height per subplot row of the time-series figures
 MIN_HEIGHT_IN = 3.0
 
 REF, TRUE, EST = "red", "blue", "green"
+REF_LS, TRUE_LS, EST_LS = ":", "-", "--"
+BAND = "gray"
 
 KINDS = ("path", "states", "errors", "inputs")
+# Figures of the assessment, written when the run has their data.
+CHECK_KINDS = ("consistency", "path_frame", "attenuation")
+
+# Units of the paper models' states and inputs (unicycle, car-like unicycle, motorcycle).
+UNITS = {
+    "x": "m",
+    "y": "m",
+    "theta": "rad",
+    "psi": "rad",
+    "phi": "rad",
+    "delta": "rad",
+    "phi_dot": "rad/s",
+    "v": "m/s",
+    "omega": "rad/s",
+    "v_dot": "m/s^2",
+    "delta_dot": "rad/s",
+}
+ERROR_SIGN = "error = true - reference (angles wrapped to [-pi, pi))"
+
+
+def unit(name: str) -> str:
+    """The unit of a state or input by its name ("-" when unknown)."""
+    return UNITS.get(name, "-")
+
+
+def _legend(ax: Axes, **kw: object) -> None:
+    ax.legend(loc="upper right", fontsize="x-small", **kw)  # type: ignore[arg-type]
 
 
 def _has_riccati(arrays: RunArrays) -> bool:
@@ -38,6 +71,10 @@ def _rows(kind: str, arrays: RunArrays) -> int:
             return len(arrays.state_names)
         case "inputs":
             return len(arrays.input_names) + (2 if _has_riccati(arrays) else 0)
+        case "consistency" | "attenuation":
+            return 2
+        case "path_frame":
+            return 3
         case _:
             raise ValueError(f"no rows for figure kind {kind!r}")
 
@@ -59,16 +96,17 @@ def _figure(kind: str, arrays: RunArrays) -> Figure:
 
 
 def path_figure(arrays: RunArrays, *, title: str = "") -> Figure:
-    """The x-y plane: reference (red), true path (blue), estimate (green dashed); Fig. 7.2a."""
+    """The x-y plane: reference (red dotted), true path (blue), estimate (green dashed),
+    start (blue dot); Fig. 7.2a."""
     fig = _figure("path", arrays)
     ax = fig.add_subplot()
-    ax.plot(arrays.x_ref[:, 0], arrays.x_ref[:, 1], color=REF, lw=1.5, label="reference")
-    ax.plot(arrays.x[:, 0], arrays.x[:, 1], color=TRUE, lw=1.2, label="true")
+    ax.plot(arrays.x_ref[:, 0], arrays.x_ref[:, 1], color=REF, lw=2.0, ls=REF_LS, label="reference")
+    ax.plot(arrays.x[:, 0], arrays.x[:, 1], color=TRUE, lw=1.2, ls=TRUE_LS, label="true")
     if arrays.x_hat is not None:
         ax.plot(
-            arrays.x_hat[:, 0], arrays.x_hat[:, 1], color=EST, lw=1.0, ls="--", label="estimate"
+            arrays.x_hat[:, 0], arrays.x_hat[:, 1], color=EST, lw=1.0, ls=EST_LS, label="estimate"
         )
-    ax.plot(arrays.x[:1, 0], arrays.x[:1, 1], "o", color=TRUE, ms=5)
+    ax.plot(arrays.x[:1, 0], arrays.x[:1, 1], "o", color=TRUE, ms=5, label="start (true)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -94,12 +132,12 @@ def states_figure(arrays: RunArrays, *, title: str = "") -> Figure:
     true = on_reference_branch(arrays, arrays.x)  # angles without 2 pi jumps
     est = None if arrays.x_hat is None else on_reference_branch(arrays, arrays.x_hat)
     for i, (ax, name) in enumerate(zip(_stack(fig, n), arrays.state_names, strict=True)):
-        ax.plot(t, arrays.x_ref[:, i], color=REF, lw=1.5, label="reference")
-        ax.plot(t, true[:, i], color=TRUE, lw=1.0, label="true")
+        ax.plot(t, arrays.x_ref[:, i], color=REF, lw=2.0, ls=REF_LS, label="reference")
+        ax.plot(t, true[:, i], color=TRUE, lw=1.0, ls=TRUE_LS, label="true")
         if est is not None:
-            ax.plot(t, est[:, i], color=EST, lw=1.0, ls="--", label="estimate")
-        ax.set_ylabel(name)
-    fig.axes[0].legend(loc="upper right", fontsize="small", ncol=3)
+            ax.plot(t, est[:, i], color=EST, lw=1.0, ls=EST_LS, label="estimate")
+        ax.set_ylabel(f"{name} [{unit(name)}]")
+        _legend(ax, ncol=3)
     if title:
         fig.suptitle(title)
     return fig
@@ -108,16 +146,16 @@ def states_figure(arrays: RunArrays, *, title: str = "") -> Figure:
 def errors_figure(
     arrays: RunArrays, *, title: str = "", angle_states: Sequence[int] | None = None
 ) -> Figure:
-    """Tracking error of each state, angles wrapped; Fig. 7.8."""
+    """Tracking error of each state, true - reference, angles wrapped; Fig. 7.8."""
     fig = _figure("errors", arrays)
     e = tracking_errors(arrays, angle_states=angle_states)
     n = len(arrays.state_names)
     for i, (ax, name) in enumerate(zip(_stack(fig, n), arrays.state_names, strict=True)):
-        ax.plot(arrays.t, e[:, i], color=TRUE, lw=1.0)
-        ax.axhline(0.0, color="k", lw=0.5)
-        ax.set_ylabel(f"e_{name}")
-    if title:
-        fig.suptitle(title)
+        ax.plot(arrays.t, e[:, i], color=TRUE, lw=1.0, label=f"{name} - {name}_ref")
+        ax.axhline(0.0, color="k", lw=0.5, label="zero")
+        ax.set_ylabel(f"e_{name} [{unit(name)}]")
+        _legend(ax, ncol=2)
+    fig.suptitle(f"{title}: {ERROR_SIGN}" if title else ERROR_SIGN)
     return fig
 
 
@@ -128,28 +166,125 @@ def inputs_figure(arrays: RunArrays, *, title: str = "") -> Figure:
     t = arrays.t
     m = len(arrays.input_names)
     for j, name in enumerate(arrays.input_names):
-        axes[j].plot(t, arrays.u[:, j], color=TRUE, lw=1.0, label="applied")
-        axes[j].plot(t, arrays.u_ref[:, j], color=REF, lw=1.0, ls="--", label="feedforward")
-        axes[j].set_ylabel(name)
-    axes[0].legend(loc="upper right", fontsize="small", ncol=2)
+        axes[j].plot(t, arrays.u[:, j], color=TRUE, lw=1.0, ls=TRUE_LS, label="applied")
+        axes[j].plot(t, arrays.u_ref[:, j], color=REF, lw=1.5, ls=REF_LS, label="feedforward")
+        axes[j].set_ylabel(f"{name} [{unit(name)}]")
+        _legend(axes[j], ncol=2)
     if _has_riccati(arrays):
-        axes[m].plot(t, arrays.rho_used, color=TRUE, lw=1.0)
+        axes[m].plot(t, arrays.rho_used, color=TRUE, lw=1.0, label="rho used")
         bad = ~np.asarray(arrays.feasible, dtype=bool)
         if bad.any():
             axes[m].plot(t[bad], arrays.rho_used[bad], "x", color=REF, ms=4, label="infeasible")
-            axes[m].legend(loc="upper right", fontsize="small")
-        axes[m].set_ylabel("rho used")
-        axes[m + 1].plot(t, arrays.solve_us, color="gray", lw=0.8)
+        axes[m].set_ylabel("rho [-]")
+        _legend(axes[m])
+        axes[m + 1].plot(t, arrays.solve_us, color="gray", lw=0.8, label="Riccati solve time")
         axes[m + 1].set_ylabel("solve [us]")
+        _legend(axes[m + 1])
     if title:
         fig.suptitle(title)
     return fig
 
 
-def plot_run(arrays: RunArrays, *, out_dir: Path, stem: str, title: str = "") -> list[Path]:
-    """Write <stem>_path.png, <stem>_states.png, <stem>_errors.png, <stem>_inputs.png to out_dir.
+def _band_fraction(v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> str:
+    ok = np.isfinite(v) & np.isfinite(lo) & np.isfinite(hi)
+    if not ok.any():
+        return "no samples"
+    return f"{100.0 * np.mean((v[ok] >= lo[ok]) & (v[ok] <= hi[ok])):.1f} % inside the band"
 
-    Returns the four paths in that order. out_dir is created when missing.
+
+def consistency_figure(arrays: RunArrays, checks: Assessment, *, title: str = "") -> Figure:
+    """NEES (estimate - true, normalized by the filter's P) and NIS (innovation normalized
+    by S) per step against their two-sided 95 % chi-square bands, log scale."""
+    fig = _figure("consistency", arrays)
+    ax_nees, ax_nis = _stack(fig, 2)
+    s, t = checks.series, arrays.t
+    n = len(arrays.state_names)
+    ax_nees.plot(t, s["nees"], color=TRUE, lw=0.8, label=f"NEES ({n} dof)")
+    ax_nees.plot(t, s["nees_lo"], color=BAND, lw=1.0, ls="--", label="95 % band")
+    ax_nees.plot(t, s["nees_hi"], color=BAND, lw=1.0, ls="--", label="_nolegend_")
+    ax_nees.set_yscale("log")
+    ax_nees.set_ylabel("NEES [-]")
+    ax_nees.set_title(
+        "NEES = e' P^-1 e, e = estimate - true: "
+        + _band_fraction(s["nees"], s["nees_lo"], s["nees_hi"]),
+        fontsize="small",
+    )
+    _legend(ax_nees, ncol=2)
+    ok = np.isfinite(s["nis"])
+    ax_nis.plot(t[ok], s["nis"][ok], ".", color=EST, ms=1.5, label="NIS (dof: channels fused)")
+    ax_nis.plot(t, s["nis_lo"], color=BAND, lw=1.0, ls="--", label="95 % band")
+    ax_nis.plot(t, s["nis_hi"], color=BAND, lw=1.0, ls="--", label="_nolegend_")
+    ax_nis.set_yscale("log")
+    ax_nis.set_ylabel("NIS [-]")
+    ax_nis.set_title(
+        "NIS = nu' S^-1 nu, nu = z - prediction: "
+        + _band_fraction(s["nis"], s["nis_lo"], s["nis_hi"]),
+        fontsize="small",
+    )
+    _legend(ax_nis, ncol=2)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def path_frame_figure(arrays: RunArrays, checks: Assessment, *, title: str = "") -> Figure:
+    """Cross-track error, heading relative to the path and along-track lag at the nearest
+    point of the reference path (docs/metrics.md), each with its sign convention."""
+    fig = _figure("path_frame", arrays)
+    rows = (
+        ("path_cross_track", "cross-track [m]", "cross-track error, left of the path +"),
+        ("path_heading", "heading [rad]", "heading - path heading, counter-clockwise +"),
+        ("path_lag", "lag [m]", "along-track lag, behind the reference point +"),
+    )
+    for ax, (key, ylabel, label) in zip(_stack(fig, 3), rows, strict=True):
+        ax.plot(arrays.t, checks.series[key], color=TRUE, lw=1.0, label=label)
+        ax.axhline(0.0, color="k", lw=0.5, label="zero")
+        ax.set_ylabel(ylabel)
+        _legend(ax, ncol=2)
+    fig.suptitle(f"{title}: path-frame errors" if title else "path-frame errors")
+    return fig
+
+
+def attenuation_figure(arrays: RunArrays, checks: Assessment, *, title: str = "") -> Figure:
+    """The running sides of eq. 7.112 (the promise holds while lhs <= rhs) and the size of
+    the disturbance estimate d."""
+    fig = _figure("attenuation", arrays)
+    ax_run, ax_d = _stack(fig, 2)
+    s, t = checks.series, arrays.t
+    ax_run.plot(t, s["att_lhs"], color=TRUE, lw=1.2, ls=TRUE_LS, label="2V(t) - 2V(0) + int e'Qe")
+    ax_run.plot(t, s["att_rhs"], color=REF, lw=1.5, ls="--", label="rho^2 int |d|^2")
+    ax_run.set_yscale("symlog", linthresh=1e-6)
+    ax_run.set_ylabel("[weighted e^2 s]")
+    ax_run.set_title("eq. 7.112 holds while the blue line is below the red", fontsize="small")
+    _legend(ax_run, ncol=2)
+    ax_d.plot(t, s["att_d_norm"], color="gray", lw=0.8, label="|d| (L = I)")
+    ax_d.set_yscale("log")
+    ax_d.set_ylabel("|d| [state units/s]")
+    _legend(ax_d)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def check_figures(arrays: RunArrays, *, title: str = "") -> dict[str, Figure]:
+    """The assessment figures the run has data for, by kind (CHECK_KINDS order)."""
+    checks = assess(arrays)
+    out: dict[str, Figure] = {}
+    if "nees" in checks.series:
+        out["consistency"] = consistency_figure(arrays, checks, title=title)
+    if "path_cross_track" in checks.series:
+        out["path_frame"] = path_frame_figure(arrays, checks, title=title)
+    if "att_lhs" in checks.series:
+        out["attenuation"] = attenuation_figure(arrays, checks, title=title)
+    return out
+
+
+def plot_run(arrays: RunArrays, *, out_dir: Path, stem: str, title: str = "") -> list[Path]:
+    """Write <stem>_path.png, <stem>_states.png, <stem>_errors.png, <stem>_inputs.png to
+    out_dir, then those of CHECK_KINDS the run has data for (<stem>_consistency.png with
+    an estimator, <stem>_path_frame.png, <stem>_attenuation.png with a Riccati controller).
+
+    Returns the paths in that order. out_dir is created when missing.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -158,9 +293,12 @@ def plot_run(arrays: RunArrays, *, out_dir: Path, stem: str, title: str = "") ->
         "states": states_figure(arrays, title=title),
         "errors": errors_figure(arrays, title=title),
         "inputs": inputs_figure(arrays, title=title),
+        **check_figures(arrays, title=title),
     }
     paths = []
-    for kind in KINDS:
+    for kind in (*KINDS, *CHECK_KINDS):
+        if kind not in figures:
+            continue
         p = out_dir / f"{stem}_{kind}.png"
         figures[kind].savefig(p, dpi=DPI)
         paths.append(p)

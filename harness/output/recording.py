@@ -18,7 +18,11 @@ Entity layout (timeline ``sim_time``, a duration in seconds):
   /velocity/{x_dot,y_dot}/{true,estimate}    Scalars [m/s]
   /riccati/{rho_used,feasible,solve_us}      Scalars (feasible as 0 / 1)
   /plugins/<role>/<name>            Scalars: a plugin's diagnostics (controller, estimator)
-  /docs/scenario, /docs/metrics     TextDocuments (resolved YAML, metrics JSON)
+  /consistency/{nees,nis}/{value,band_lo,band_hi}   Scalars: NEES, NIS and their 95 % band
+  /path/{cross_track,heading,lag}   Scalars: path-frame errors (docs/metrics.md)
+  /attenuation/{lhs,rhs}            Scalars: the running sides of eq. 7.112
+  /docs/scenario, /docs/metrics, /docs/provenance   TextDocuments (resolved YAML, metrics
+                                    JSON, the fingerprint of versions and scenario)
 
 Every time series goes out with one ``send_columns`` call; nothing is logged per step.
 Rows whose value is not finite (nan before a solve, a run that blew up) are left out.
@@ -395,7 +399,42 @@ def _log_series(
         _send_scalars(rec, path, t, series, color=BLUE, name=key.partition(".")[2])
 
 
-def build_blueprint(arrays: RunArrays) -> rrb.Blueprint:
+# Assessment series (harness/output/assessment.py) -> (entity, colour, legend name).
+_CHECK_SERIES = {
+    "nees": ("/consistency/nees/value", BLUE, "NEES"),
+    "nees_lo": ("/consistency/nees/band_lo", GREY, "95 % band low"),
+    "nees_hi": ("/consistency/nees/band_hi", GREY, "95 % band high"),
+    "nis": ("/consistency/nis/value", GREEN, "NIS"),
+    "nis_lo": ("/consistency/nis/band_lo", GREY, "95 % band low"),
+    "nis_hi": ("/consistency/nis/band_hi", GREY, "95 % band high"),
+    "path_cross_track": ("/path/cross_track", BLUE, "cross-track [m], left +"),
+    "path_heading": ("/path/heading", BLUE, "heading - path [rad], ccw +"),
+    "path_lag": ("/path/lag", BLUE, "along-track lag [m], behind +"),
+    "att_lhs": ("/attenuation/lhs", BLUE, "2V(t) - 2V(0) + int e'Qe"),
+    "att_rhs": ("/attenuation/rhs", RED, "rho^2 int |d|^2"),
+}
+
+
+def _log_checks(rec: rr.RecordingStream, t: FloatArray, series: dict[str, FloatArray]) -> None:
+    """The assessment's series (those of _CHECK_SERIES that the run has)."""
+    for key, (path, color, name) in _CHECK_SERIES.items():
+        if key in series and len(series[key]) == len(t):
+            _send_scalars(rec, path, t, series[key], color=color, name=name)
+
+
+def _check_panels(series: dict[str, FloatArray]) -> list[tuple[str, list[str]]]:
+    """(tab name, view origins) of the assessment's tabs the run has series for."""
+    out = [("path frame", ["/path/cross_track", "/path/heading", "/path/lag"])]
+    if "nees" in series:
+        out.append(("consistency", ["/consistency/nees", "/consistency/nis"]))
+    if "att_lhs" in series:
+        out.append(("attenuation", ["/attenuation"]))
+    return out if "path_cross_track" in series else out[1:]
+
+
+def build_blueprint(
+    arrays: RunArrays, series: dict[str, FloatArray] | None = None
+) -> rrb.Blueprint:
     """Default layout: 3D scene and top-down paths on the left, the figures' panels on the right."""
     full = rrb.VisibleTimeRange(
         TIMELINE,
@@ -455,10 +494,12 @@ def build_blueprint(arrays: RunArrays) -> rrb.Blueprint:
         tabs.append(
             panel("plugins", [f"/plugins/{k.replace('.', '/', 1)}" for k in arrays.diagnostics])
         )
+    tabs += [panel(name, origins) for name, origins in _check_panels(series or {})]
     tabs += [
         rrb.Horizontal(
             rrb.TextDocumentView(origin="/docs/scenario", name="scenario"),
             rrb.TextDocumentView(origin="/docs/metrics", name="metrics"),
+            rrb.TextDocumentView(origin="/docs/provenance", name="provenance"),
             name="docs",
         ),
     ]
@@ -511,14 +552,16 @@ def _write(
     metrics: dict[str, Any],
     application_id: str,
     angle_states: Sequence[int] | None,
+    series: dict[str, FloatArray],
 ) -> None:
     """Everything of one recording into the file `tmp`, footer included."""
     rec = rr.RecordingStream(application_id)
     try:
-        rec.save(tmp, default_blueprint=build_blueprint(arrays))
+        rec.save(tmp, default_blueprint=build_blueprint(arrays, series))
         _log_scene(rec, arrays)
         _log_top(rec, arrays)
         _log_series(rec, arrays, angle_states=angle_states)
+        _log_checks(rec, arrays.t, series)
         rec.log(
             "/docs/scenario",
             rr.TextDocument(scenario_yaml, media_type=rr.MediaType.TEXT),
@@ -531,6 +574,15 @@ def _write(
             ),
             static=True,
         )
+        if "provenance" in metrics:
+            rec.log(
+                "/docs/provenance",
+                rr.TextDocument(
+                    json.dumps(metrics["provenance"], indent=2, default=_json_default),
+                    media_type=rr.MediaType.TEXT,
+                ),
+                static=True,
+            )
         rec.flush()
     finally:
         rec.disconnect()  # writes the footer (or closes the stream on an error)
@@ -544,6 +596,7 @@ def write_recording(
     metrics: dict[str, Any],
     application_id: str = "unimoto",
     angle_states: Sequence[int] | None = None,
+    series: dict[str, FloatArray] | None = None,
 ) -> float:
     """Write the run to `path` (.rrd) and return the seconds it took.
 
@@ -553,6 +606,7 @@ def write_recording(
     error propagates (a file already at `path` stays untouched).
 
     angle_states: indices of the angle states (wrapped in /errors); None takes them by name.
+    series: the assessment's per-step series (harness/output/assessment.py), (N,) each.
     """
     t0 = time.perf_counter()
     path = Path(path)
@@ -566,6 +620,7 @@ def write_recording(
             metrics=metrics,
             application_id=application_id,
             angle_states=angle_states,
+            series=series or {},
         ),
     )
     return time.perf_counter() - t0
