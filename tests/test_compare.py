@@ -17,6 +17,7 @@ from unimoto.harness.output.compare import (
     compare_figure,
     format_table,
     load_runs,
+    settle_time,
     table_rows,
 )
 
@@ -70,7 +71,13 @@ def test_figure_plots_the_runs_errors(two_runs: list[Path]) -> None:
     for line, path in zip(ax_pos.lines, two_runs, strict=True):
         a = load_arrays(path.with_suffix(".npz"))
         e = tracking_errors(a)
-        np.testing.assert_allclose(line.get_ydata(), np.hypot(e[:, 0], e[:, 1]), rtol=0, atol=0)
+        d = np.hypot(e[:, 0], e[:, 1])
+        np.testing.assert_allclose(line.get_ydata(), d, rtol=0, atol=0)
+        # Settled: within 1 cm from then to the end, and not at the sample before.
+        s = settle_time(a)
+        assert s is not None and 0.0 < s < a.t[-1]
+        i = int(np.searchsorted(a.t, s))
+        assert a.t[i] == s and np.all(d[i:] < 0.01) and d[i - 1] >= 0.01
 
 
 def test_cli_writes_one_png(two_runs: list[Path], tmp_path: Path) -> None:

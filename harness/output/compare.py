@@ -1,14 +1,16 @@
 """Several runs side by side: one table of the same metrics, one PNG of their paths and errors.
 
-`unimoto compare RUN.json RUN.json ...` reads each run's metrics JSON and, for the
-figure, its arrays (.npz, named by the JSON's "arrays" entry or beside it). The table
+`unimoto compare RUN.json RUN.json ...` reads each run's metrics JSON and its arrays
+(.npz, named by the JSON's "arrays" entry or beside it). The table
 has one row per run: its label, controller, status, the position RMSE
-sqrt(rmse_x^2 + rmse_y^2), and each metric asked for (default: rmse and late_rmse),
-one column per state. The PNG overlays the runs' x-y paths over their references,
-and below it plots each run's position error |p - p_ref| and the error of its first
-angle state (the heading) over time. Every figure comes from the runs' files; nothing
-is re-simulated. A file that is missing or is not a run's metrics is bad input: one
-ScenarioError line, and nothing is written.
+sqrt(rmse_x^2 + rmse_y^2) over the run and late, the settling time (from when on the
+position error stays below SETTLE_M; from the arrays), and each metric asked for
+(default: rmse and late_rmse), one column per state. The PNG overlays the runs' x-y
+paths over their references, and beside them plots each run's position error
+|p - p_ref| and the error of its first angle state (the heading) over time. Every
+figure comes from the runs' files; nothing is re-simulated. A file that is missing or
+is not a run's metrics (or its arrays) is bad input: one ScenarioError line, and
+nothing is written.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ KNOWN_METRICS = ("rmse", "late_rmse", "max_abs_error", "estimation_rmse")
 DPI = 100
 FIGURE_IN = (13.0, 6.5)  # [in] width, height: the path on the left, two error panels right
 REF_COLOR = "0.45"
+SETTLE_M = 0.01  # [m] the position error a run has settled within
 
 
 @dataclass(frozen=True)
@@ -129,6 +132,17 @@ def position_rmse(m: dict[str, Any], key: str = "rmse") -> float | None:
     return math.hypot(float(x), float(y))
 
 
+def settle_time(arrays: RunArrays, tol_m: float = SETTLE_M) -> float | None:
+    """The first time [s] from which |p - p_ref| < tol_m to the end of the run (0 when it
+    always was); None when the last sample is not within it."""
+    e = tracking_errors(arrays)
+    inside = np.hypot(e[:, 0], e[:, 1]) < tol_m
+    if len(inside) == 0 or not inside[-1]:
+        return None
+    outside = np.flatnonzero(~inside)
+    return float(arrays.t[outside[-1] + 1]) if len(outside) else 0.0
+
+
 def table_rows(
     runs: Sequence[ComparedRun], metrics: Sequence[str] = DEFAULT_METRICS
 ) -> list[tuple[str, ...]]:
@@ -144,7 +158,7 @@ def table_rows(
             if s not in states:
                 states.append(s)
     short = {"rmse": "", "late_rmse": "late ", "max_abs_error": "max ", "estimation_rmse": "est "}
-    header = ("run", "controller", "status", "rmse xy", "late xy") + tuple(
+    header = ("run", "controller", "status", "rmse xy", "late xy", "settle [s]") + tuple(
         f"{short[k]}{s}" for k in metrics for s in states
     )
     rows = [header]
@@ -156,6 +170,7 @@ def table_rows(
             str(m.get("status")),
             _num(position_rmse(m)),
             _num(position_rmse(m, "late_rmse")),
+            "-" if r.arrays is None else _num(settle_time(r.arrays)),
         ]
         for k in metrics:
             d = m.get(k) or {}
@@ -241,8 +256,8 @@ def compare(
     markdown: bool = False,
     title: str = "",
 ) -> str:
-    """The table as text; writes the figure to `png` (None: no figure, arrays not read)."""
-    runs = load_runs(paths, with_arrays=png is not None, labels=labels)
+    """The table as text; writes the figure to `png` (None: no figure)."""
+    runs = load_runs(paths, labels=labels)
     text = format_table(table_rows(runs, metrics), markdown=markdown)
     if png is not None:
         from unimoto.harness.output.atomic import write_atomic
