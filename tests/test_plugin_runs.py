@@ -239,3 +239,42 @@ def test_sweep_on_the_process_pool_sweeps_plugin_params(user: Path) -> None:
 def test_sweep_on_ray_sweeps_plugin_params(user: Path) -> None:
     rows_ray = _sweep(user, "--backend", "ray")
     assert len(rows_ray) == 3
+
+
+EKF_PLUGIN = """\
+from unimoto.estimators.ekf import EKF
+
+
+def make(ctx):
+    # What the harness's own EKF is built from, taken from the plugin's context only.
+    return EKF(model=ctx.model, meas_std=ctx.sensors.state_noise_std,
+               process_var=float(ctx.params["process_var"]))
+"""
+
+
+def test_estimator_plugin_equals_the_built_in_it_wraps(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The context carries what the built-in filter is given (model, noise per state), and
+    # the loop drives a plugin estimator exactly as its own: the runs agree bit for bit.
+    (tmp_path / "ekfplug.py").write_text(EKF_PLUGIN)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import unimoto
+
+    sets = ["duration=5", "plant.kind=model"]
+    own = unimoto.run("unicycle_flat_circle_ekf", overrides=sets)
+    plug = unimoto.run(
+        "unicycle_flat_circle_ekf",
+        overrides=[
+            *sets,
+            "estimator.kind=plugin",
+            "estimator.factory=ekfplug:make",
+            "estimator.params={process_var: 0.001}",
+            "estimator.process_var=null",
+        ],
+    )
+    assert plug.metrics["estimator"] == "plugin"
+    assert plug.metrics["plugins"]["estimator"]["factory"] == "ekfplug:make"
+    assert own.x_hat is not None and plug.x_hat is not None
+    np.testing.assert_array_equal(plug.x_hat, own.x_hat)
+    assert plug.metrics["estimation_rmse"] == own.metrics["estimation_rmse"]
