@@ -13,10 +13,11 @@ from unimoto.controllers.riccati import (
     lyapunov,
     min_rho,
     riccati_s,
+    solve_are,
     solve_hinf_are,
 )
 from unimoto.models import unicycle
-from unimoto.models.errors import RiccatiInfeasible
+from unimoto.models.errors import RiccatiCheck, RiccatiInfeasible
 
 R_U = 0.1  # control weight r of the unicycle tests
 Q3 = 10.0 * np.eye(3)
@@ -101,11 +102,20 @@ def test_scipy_pitfall_reproduced_and_refused():
             with pytest.raises(RiccatiInfeasible) as exc:
                 solve_hinf_are(A, B, Q3, r=R_U, rho=rho, method=method)
             assert exc.value.rho == rho
-        assert "imaginary axis" in str(exc.value) or "residual" in str(exc.value)
+            # fast: the pair on the axis; scipy: its wrong P's residual (1.0)
+            want = RiccatiCheck.IMAGINARY_AXIS if method == "fast" else RiccatiCheck.RESIDUAL
+            assert exc.value.check is want
+            assert exc.value.value <= exc.value.threshold or method == "scipy"
     # Between the two failure modes scipy raises itself; the fast solver refuses too.
     for rho in (1.5, 3.0):
-        with pytest.raises(RiccatiInfeasible, match="imaginary axis"):
+        with pytest.raises(RiccatiInfeasible, match="imaginary axis") as exc:
             solve_hinf_are(A, B, Q3, r=R_U, rho=rho)
+        e = exc.value
+        assert e.check is RiccatiCheck.IMAGINARY_AXIS and e.value <= e.threshold
+        assert f"{e.value:.1e}" in e.reason and f"{e.threshold:.1e}" in e.reason
+        with pytest.raises(RiccatiInfeasible) as exc:
+            solve_hinf_are(A, B, Q3, r=R_U, rho=rho, method="scipy")
+        assert exc.value.check is RiccatiCheck.SCIPY
     # From rho = 5 on scipy is right and both agree.
     fast = solve_hinf_are(A, B, Q3, r=R_U, rho=5.0)
     assert rel(fast.P, scipy_care(A, B, Q3, r=R_U, rho=5.0)) < 1e-9
@@ -135,10 +145,71 @@ def test_min_rho_scales_with_sqrt_q():
 
 def test_min_rho_not_stabilizable():
     A, B = unicycle_ab(0.3, 0.0)  # v = 0: the lateral direction is not reachable
-    with pytest.raises(RiccatiInfeasible, match="LQR"):
+    with pytest.raises(RiccatiInfeasible, match="LQR") as exc:
         min_rho(A, B, Q3, r=R_U)
-    with pytest.raises(RiccatiInfeasible):
+    assert exc.value.check is RiccatiCheck.IMAGINARY_AXIS  # carried from the LQR refusal
+    with pytest.raises(RiccatiInfeasible) as exc:
         solve_hinf_are(A, B, Q3, r=R_U, rho=math.inf)
+    # The double eigenvalue 0 of the unreachable direction, split by rounding into +-5e-8:
+    # its condition s ~ 1e-8 puts that within the rounding bound.
+    e = exc.value
+    assert e.check is RiccatiCheck.IMAGINARY_AXIS and e.value <= e.threshold < 1e-3
+
+
+def test_badly_scaled_problem_is_solved_as_the_well_scaled_one():
+    """A diagonal change of state x = T z scales H's norm by ~1e12, not its eigenvalues.
+
+    With z the state, A_z = T^-1 A T, S_z = T^-1 S T^-T, Q_z = T' Q T and P_z = T' P T.
+    The former test, |Re| <= 1e-11 (1 + ||H||_F), refused these; the Hamiltonian is now
+    balanced first and the rounding bound is the eigenvalue's own.
+    """
+    T = np.diag([1e-6, 1.0, 1e6])
+    Ti = np.linalg.inv(T)
+    for (A, B), Q, rho in CASES[:5]:
+        S = riccati_s(B, r=R_U, rho=rho)
+        P = solve_hinf_are(A, B, Q, r=R_U, rho=rho).P
+        Hz = np.block([[Ti @ A @ T, -Ti @ S @ Ti], [-T @ Q @ T, -(Ti @ A @ T).T]])
+        assert np.linalg.norm(Hz) > 1e10
+        sol = solve_are(Ti @ A @ T, Ti @ S @ Ti, T @ Q @ T)
+        assert rel(Ti @ sol.P @ Ti, P) < 1e-9
+
+
+def test_semidefinite_solution_is_named():
+    """A = diag(-1, 1), S = I, Q = diag(0, 1): the stable, unweighted state gets P_11 = 0."""
+    with pytest.raises(RiccatiInfeasible) as exc:
+        solve_are(np.diag([-1.0, 1.0]), np.eye(2), np.diag([0.0, 1.0]))
+    e = exc.value
+    assert e.check is RiccatiCheck.SEMIDEFINITE
+    assert "a stabilizing solution exists but is only semidefinite" in e.reason
+    assert "needs P > 0" in e.reason
+    assert e.value == pytest.approx(0.0, abs=1e-15) and e.threshold < 0.0
+
+
+def test_newton_refinement_keys_on_the_check_not_the_text(monkeypatch):
+    """CAREX 7 (B = [1e-6; 0]): the Schur P misses the residual and Newton refines it.
+
+    The refinement must follow from `RiccatiInfeasible.check`: with every refusal's text
+    replaced, the same solution comes out the same way.
+    """
+    A, S, Q = np.diag([1.0, -2.0]), np.diag([1e-12, 0.0]), np.ones((2, 2))
+    sol = solve_are(A, S, Q)
+    assert sol.method == "schur+newton" and sol.residual <= 1e-9
+    from unimoto.controllers import riccati
+
+    original = riccati._check
+
+    def reworded(*args, **kwargs):
+        try:
+            return original(*args, **kwargs)
+        except RiccatiInfeasible as exc:
+            raise RiccatiInfeasible(
+                exc.rho, "reworded", check=exc.check, value=exc.value, threshold=exc.threshold
+            ) from None
+
+    monkeypatch.setattr(riccati, "_check", reworded)
+    again = solve_are(A, S, Q)
+    assert again.method == "schur+newton"
+    np.testing.assert_array_equal(again.P, sol.P)
 
 
 def test_eq_7_19_mapping():
