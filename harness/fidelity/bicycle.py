@@ -17,7 +17,10 @@ leaves a 6-state system whose eigenvalues are the four bicycle modes and two lat
 modes of the tyres. The slip modes are all but dead-beat (discrete eigenvalues about -1e-3,
 |s| near 3e4 1/s at the 0.25 ms step). The continuous eigenvalues are s = log(lambda) / dt.
 The slow complex pair is the weave, the more negative slow real one the caster, the other the
-capsize.
+capsize. Below about 0.68 m/s (0.684 in the benchmark) the weave pair is two real
+eigenvalues, which meet and turn complex there: then the four slow eigenvalues are real, the
+two largest are the weave's, the smallest the caster, the other the capsize. At v = 0 they are
+the two inverted-pendulum pairs +-3.1316 and +-5.5309 of the benchmark at rest.
 """
 
 from __future__ import annotations
@@ -38,6 +41,8 @@ PUBLISHED_CAPSIZE_SPEED = 6.0243  # [m/s]
 PUBLISHED_CASTER_5 = -14.0784  # [1/s] at v = 5 m/s
 PUBLISHED_CAPSIZE_5 = -0.3229  # [1/s] at v = 5 m/s
 PUBLISHED_WEAVE_5 = complex(-0.7753, 4.4649)  # [1/s] at v = 5 m/s, and its conjugate
+# [1/s] at v = 0: +- these, the eigenvalues of det(M s^2 + g K0) = 0 with the published M, K0
+PUBLISHED_AT_REST = (3.13164324790656, 5.53094371765393)
 
 REAR_RADIUS = 0.3  # rR [m]
 FRONT_RADIUS = 0.35  # rF [m]
@@ -49,16 +54,23 @@ class BicycleModes:
     """The bicycle's eigenvalues at one speed, in continuous time [1/s].
 
     speed: forward speed of the rear hub at the linearization point [m/s].
-    weave: the weave eigenvalue with positive imaginary part (its conjugate is the other).
-    capsize, caster: the two real bicycle modes.
+    weave: the two eigenvalues of the weave: a conjugate pair, the one with positive
+      imaginary part first; below the speed where they meet (0.68 m/s), two real ones, the
+      larger first.
+    capsize, caster: the two other, real, bicycle modes.
     contact: the remaining eigenvalues of the lateral block (tyre slip modes), shape (2,).
     """
 
     speed: float
-    weave: complex
+    weave: tuple[complex, complex]
     capsize: float
     caster: float
     contact: tuple[complex, ...]
+
+    @property
+    def oscillatory(self) -> bool:
+        """True when the weave is a conjugate pair (above the speed where it forms)."""
+        return self.weave[0].imag > 0.0
 
 
 def load_benchmark_bicycle(path: Path | str | None = None) -> mujoco.MjModel:
@@ -151,11 +163,15 @@ def classify_modes(s: np.ndarray, speed: float) -> BicycleModes:
     slow = [z for z in s if abs(z) <= FAST_MODE_RATE]
     pair = [z for z in slow if z.imag > 1e-9]
     real = sorted(z.real for z in slow if abs(z.imag) <= 1e-9)
-    if len(slow) != 4 or len(pair) != 1 or len(real) != 2:
+    if len(slow) == 4 and len(pair) == 1 and len(real) == 2:
+        weave = (complex(pair[0]), complex(pair[0]).conjugate())
+    elif len(slow) == 4 and len(real) == 4:  # below the speed where the weave pair forms
+        weave = (complex(real[3]), complex(real[2]))
+    else:
         raise ValueError(f"cannot identify the bicycle modes at v={speed:g} m/s: {s}")
     return BicycleModes(
         speed=speed,
-        weave=complex(pair[0]),
+        weave=weave,
         capsize=float(real[1]),
         caster=float(real[0]),
         contact=tuple(complex(z) for z in fast),
@@ -174,7 +190,7 @@ def weave_speed(
     m: mujoco.MjModel, *, lo: float = 3.5, hi: float = 5.0, xtol: float = 1e-4
 ) -> float:
     """Speed [m/s] where the weave pair's real part crosses zero (Brent's method)."""
-    return float(brentq(lambda v: bicycle_modes(m, v).weave.real, lo, hi, xtol=xtol))
+    return float(brentq(lambda v: bicycle_modes(m, v).weave[0].real, lo, hi, xtol=xtol))
 
 
 def capsize_speed(
