@@ -24,6 +24,7 @@ from typing import Any, Literal
 import numpy as np
 
 from unimoto.estimators.observability import unobservable_states
+from unimoto.harness import compiled
 from unimoto.harness.build import Setup
 from unimoto.harness.output.arrays import RunArrays
 from unimoto.harness.plugins import ControllerPlugin, DiagnosticSeries, EstimatorPlugin, PluginError
@@ -72,6 +73,7 @@ class LoopResult:
         most checked steps, and the fraction of steps each state was unobservable.
     singular_events: the flatness controller's guarded singular steps (None for others).
     loop_wall_s / stage_s: wall time of the loop and of its stages [s].
+    compiled: the parts that ran compiled (harness/compiled.py); () on the reference path.
     """
 
     arrays: RunArrays
@@ -80,6 +82,7 @@ class LoopResult:
     singular_events: int | None
     loop_wall_s: float
     stage_s: dict[str, float]
+    compiled: tuple[str, ...] = ()
 
     @property
     def status(self) -> Status:
@@ -172,6 +175,8 @@ class _Run:
         sensors = setup.sensors
         self.C_measured = np.eye(model.n)[sensors.idx if sensors is not None else []]
         self.obs = _Observability(model.n, model.state_names, rank_min=model.n)
+        # The compiled twin of the observability test (None: the Python one).
+        self.unobservable: Callable[[np.ndarray, np.ndarray], tuple[str, ...]] | None = None
         self.spent = dict.fromkeys(
             ("plant_s", "estimator_s", "observability_s", "controller_s"), 0.0
         )
@@ -277,9 +282,11 @@ class _Run:
             a.vel_hat[k] = belief.velocity
         if not np.all(np.isfinite(belief.x)):
             return Failure("diverged", f"the {self.scn.estimator.kind} estimate is not finite", t)
-        model = self.setup.model
+        model, fast_test = self.setup.model, self.unobservable
 
         def observability() -> tuple[str, ...]:
+            if fast_test is not None:
+                return fast_test(belief.x, self.u_prev)
             A, _ = model.jacobians(belief.x, self.u_prev)
             return unobservable_states(A, self.C_measured, model.state_names)
 
@@ -372,8 +379,15 @@ class _Run:
 def simulate(
     scn: Scenario, setup: Setup, *, stop: StopFlag | None = None, progress: bool = False
 ) -> LoopResult:
-    """Run the loop of one built scenario to its duration or its first failure."""
+    """Run the loop of one built scenario to its duration or its first failure.
+
+    The built-in parts run as their compiled twins unless the reference path is asked for
+    (harness/compiled.py); plugins and parts without a twin run their Python code.
+    """
+    fast = compiled.apply(setup)
+    setup = fast.setup
     run = _Run(scn, setup, stop)
+    run.unobservable = fast.unobservable
     bar = _progress_bar(run.n_steps, scn.name or "run") if progress else None
     failure: Failure | None = None
     wall0 = time.perf_counter()
@@ -399,6 +413,7 @@ def simulate(
         singular_events=int(singular()) if callable(singular) else None,
         loop_wall_s=loop_wall,
         stage_s=run.spent,
+        compiled=fast.parts,
     )
 
 

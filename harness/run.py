@@ -176,6 +176,10 @@ def run(
         "estimator": "plugin" if "estimator" in plugins else scenario.estimator.kind,
         **({"plugins": plugins} if plugins else {}),
         "seed": scenario.seed,
+        # Which implementation ran (harness/compiled.py): "compiled" when any built-in part
+        # ran as its compiled twin, with the parts; "reference" for the pure-Python code.
+        "path": "compiled" if loop.compiled else "reference",
+        "compiled_parts": list(loop.compiled),
         "status": loop.status,
         "message": loop.message,
         "sim_time_s": float(arrays.t[-1]) if len(arrays.t) else 0.0,

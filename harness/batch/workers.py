@@ -5,6 +5,9 @@ Rerun and SciPy: the parent imports the harness once and the workers are forked
 from it, so they start with everything loaded. Forking is only safe from a
 single-threaded process; when the parent already runs threads (a progress bar's
 monitor, Ray), the workers come from a fork server that preloads the same modules.
+The compiled kernels (harness/compiled.py) are compiled or loaded from the disk cache in the
+parent before the fork, so forked workers start with them in memory; a fork server's
+workers load them from the disk cache the parent filled.
 Each worker process owns a PlantCache and keeps its compiled MuJoCo plants in it between
 runs (`worker_plants`); a run in the parent process uses the cache its caller holds.
 """
@@ -18,7 +21,12 @@ from concurrent.futures import ProcessPoolExecutor
 
 from unimoto.harness.plants.cache import PlantCache
 
-PRELOAD = ("unimoto.harness.run", "unimoto.harness.build", "unimoto.harness.output.recording")
+PRELOAD = (
+    "unimoto.harness.run",
+    "unimoto.harness.build",
+    "unimoto.harness.output.recording",
+    "unimoto.harness.compiled",
+)
 
 
 # The plants of this process when it is a worker (a pool's or a Ray task's); made by the
@@ -37,6 +45,10 @@ def worker_plants() -> PlantCache:
 def process_pool(workers: int) -> ProcessPoolExecutor:
     for name in PRELOAD:
         importlib.import_module(name)
+    from unimoto.harness import compiled
+
+    if compiled.enabled():
+        compiled.warm()
     if threading.active_count() == 1:
         fork = multiprocessing.get_context("fork")
         return ProcessPoolExecutor(max_workers=workers, mp_context=fork)

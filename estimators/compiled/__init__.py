@@ -1,0 +1,1 @@
+"""Compiled (numba) twins of the estimators; the pure-Python ones stay the reference."""

@@ -1,0 +1,212 @@
+"""The compiled path: whether it runs, and compiling (or loading) its kernels once.
+
+The built-in controllers and estimators have compiled twins (controllers/compiled,
+estimators/compiled) that give the reference implementation's results bit for bit.
+UNIMOTO_COMPILED=1 in the environment runs them, UNIMOTO_COMPILED=0 the reference path
+(the pure-Python code); unset, DEFAULT decides. A plugin, or a component without a twin,
+runs its Python code either way; the metrics say which parts ran compiled.
+
+numba compiles a kernel at its first call and keeps it on disk (models/compiled/jit.py says
+where). `warm()` makes those first calls with the argument types the loop uses, so a run, or
+a pool of forked sweep workers, never compiles in the middle of a loop: the first process
+prints one line on stderr while it compiles; later ones load the cache.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from unimoto.harness.build import Setup
+from unimoto.models.base import FloatArray
+
+ENV = "UNIMOTO_COMPILED"
+# The path a run takes when ENV is not set: "1" compiled, "0" the reference path.
+DEFAULT = "0"
+
+_warm_s: float | None = None
+
+
+def enabled() -> bool:
+    """Whether runs take the compiled path: UNIMOTO_COMPILED=1 or 0, else DEFAULT."""
+    return os.environ.get(ENV, DEFAULT).strip().lower() not in ("0", "false", "no", "off", "")
+
+
+def warm_seconds() -> float | None:
+    """Seconds the last `warm()` of this process took (None before)."""
+    return _warm_s
+
+
+def warm() -> float:
+    """Compile or load every kernel the loop calls; returns the seconds it took.
+
+    The first call of a process does the work; later calls return at once.
+    """
+    global _warm_s
+    if _warm_s is not None:
+        return 0.0
+    t0 = time.perf_counter()
+    from unimoto.models.compiled import jit, vehicles
+
+    x3, u2 = np.array([0.0, 0.0, 0.1]), np.array([1.0, 0.1])
+    vehicles.f(vehicles.UNICYCLE, np.zeros(6), x3, u2)
+    cold = sum(vehicles.f.stats.cache_misses.values()) > 0
+    if cold:
+        where = jit.cache_dir() or "__pycache__ beside the installed sources"
+        print(
+            f"unimoto: compiling the per-step kernels (once, about a minute; cached in {where})",
+            end="",
+            file=sys.stderr,
+            flush=True,
+        )
+    _call_all()
+    _warm_s = time.perf_counter() - t0
+    if cold:
+        print(f" done in {_warm_s:.1f} s", file=sys.stderr, flush=True)
+    return _warm_s
+
+
+def _call_all() -> None:
+    """One call of each kernel with the loop's argument types."""
+    from unimoto.controllers.compiled import flatness, hinf
+    from unimoto.controllers.compiled import riccati as cr
+    from unimoto.estimators.compiled import ekf, hinf_kf, observability
+    from unimoto.models.compiled import vehicles
+
+    prm = np.array([1.4, 0.6, 0.55, 9.81, 0.0, 0.0])
+    x = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 4.0, 0.0])
+    u = np.array([0.0, 0.01])
+    mask = vehicles.angle_flags(vehicles.MOTORCYCLE)
+    Q = np.eye(7)
+    idx = np.array([0, 1], dtype=np.int64)
+    z = np.zeros(2)
+    R = np.eye(2) * 0.01
+    P = np.eye(7)
+    inf = np.full(2, np.inf)
+    hinf.step(
+        vehicles.MOTORCYCLE, prm, mask, x, u, x, u, True, Q, 0.1, 10.0, 2, 1.5, False, Q,
+        math.nan, -inf, inf, cr.RULES,
+    )  # fmt: skip
+    ekf.predict(vehicles.MOTORCYCLE, prm, mask, x, P, u, 0.01, Q, 0.01)
+    ekf.update(mask, x, P, z, idx, R)
+    hinf_kf.predict(vehicles.MOTORCYCLE, prm, mask, x, P, u, 0.01, Q, 0.01)
+    hinf_kf.update(mask, x, P, z, idx, R, 0.0, P)
+    observability.unobservable_at(vehicles.MOTORCYCLE, prm, x, u, np.eye(7)[:2], 1e-9)
+    v2 = np.zeros(2)
+    flatness.step(x[:3].copy(), v2, False, v2, v2, v2, 1.0, 6.0, 5.0, 0.01, 0.1)
+
+
+def twin(obj: object) -> object | None:
+    """The compiled twin of a built-in controller or estimator, configured as `obj` (its
+    attributes copied), or None when it has none (a plugin, another class, a model without
+    kernels, options the kernels do not cover)."""
+    from unimoto.controllers.compiled.flatness import CompiledFlatnessController
+    from unimoto.controllers.compiled.hinf import CompiledHinfController, CompiledLqrController
+    from unimoto.controllers.flatness import FlatnessController
+    from unimoto.controllers.hinf import HinfController, LqrController
+    from unimoto.estimators.compiled.ekf import CompiledEKF
+    from unimoto.estimators.compiled.hinf_kf import CompiledHInfinityKF
+    from unimoto.estimators.ekf import EKF
+    from unimoto.estimators.hinf_kf import HInfinityKF
+    from unimoto.models.compiled.vehicles import encode
+
+    kind = type(obj)  # exact classes only: a subclass may change what a step does
+    table: dict[type, type] = {
+        HinfController: CompiledHinfController,
+        LqrController: CompiledLqrController,
+        FlatnessController: CompiledFlatnessController,
+        EKF: CompiledEKF,
+        HInfinityKF: CompiledHInfinityKF,
+    }
+    if kind not in table:
+        return None
+    model = getattr(obj, "model", None)
+    if model is not None and encode(model) is None:
+        return None
+    if isinstance(obj, HinfController) and (obj.L is not None or obj.solver != "fast"):
+        return None
+    out: Any = object.__new__(table[kind])
+    out.__dict__.update(obj.__dict__)
+    prepare = getattr(out, "_prepare", None)
+    if prepare is not None:
+        prepare()
+    return out
+
+
+Unobservable = Callable[[FloatArray, FloatArray], tuple[str, ...]]
+
+
+@dataclass(frozen=True)
+class CompiledSetup:
+    """A setup with its built-in parts swapped for their compiled twins.
+
+    setup: the run's setup (controller and estimator replaced where a twin exists).
+    parts: which parts run compiled, among "controller", "estimator", "observability".
+    unobservable: the compiled observability test (x (n,), u_prev (m,)) -> unobservable
+        state names, or None (the loop runs the Python one).
+    """
+
+    setup: Setup
+    parts: tuple[str, ...]
+    unobservable: Unobservable | None
+
+
+def apply(setup: Setup) -> CompiledSetup:
+    """The compiled path of `setup` when `enabled()`, else the setup unchanged.
+
+    Kernels are compiled or loaded first (`warm`), so no compile happens inside the loop.
+    """
+    if not enabled():
+        return CompiledSetup(setup, (), None)
+    from unimoto.models.compiled.vehicles import encode
+
+    warm()
+    parts: list[str] = []
+    controller = twin(setup.controller)
+    if controller is not None:
+        parts.append("controller")
+    estimator = twin(setup.estimator) if setup.estimator is not None else None
+    if estimator is not None:
+        parts.append("estimator")
+    unobservable = None
+    enc = encode(setup.model)
+    if setup.estimator is not None and setup.sensors is not None and enc is not None:
+        unobservable = _observability_test(enc, setup.model.state_names, setup.sensors.idx)
+        parts.append("observability")
+    new = dataclasses.replace(
+        setup,
+        controller=setup.controller if controller is None else controller,  # type: ignore[arg-type]
+        estimator=setup.estimator if estimator is None else estimator,  # type: ignore[arg-type]
+    )
+    return CompiledSetup(new, tuple(parts), unobservable)
+
+
+def _observability_test(
+    enc: tuple[int, FloatArray], names: tuple[str, ...], idx: np.ndarray
+) -> Unobservable:
+    """`observability.unobservable_states` of the model linearized at (x, u), compiled."""
+    from unimoto.estimators.compiled.observability import unobservable_at
+
+    code, prm = enc
+    C = np.ascontiguousarray(np.eye(len(names))[idx])
+
+    def test(x: FloatArray, u: FloatArray) -> tuple[str, ...]:
+        flags = unobservable_at(
+            code,
+            prm,
+            np.ascontiguousarray(x, dtype=np.float64),
+            np.ascontiguousarray(u, dtype=np.float64),
+            C,
+            1e-9,
+        )
+        return tuple(n for n, f in zip(names, flags, strict=True) if f)
+
+    return test

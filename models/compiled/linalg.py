@@ -1,0 +1,259 @@
+"""Small LAPACK-backed linear algebra for compiled kernels, in numpy's and scipy's forms.
+
+Matrices are C-ordered numpy arrays; each wrapper copies its input into column-major order
+for LAPACK (models/compiled/lapack.py) and returns C-ordered results, as scipy's wrappers
+do, so the numbers are those the Python code gets from scipy.linalg.lapack.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from unimoto.models.base import FloatArray
+from unimoto.models.compiled import lapack
+from unimoto.models.compiled.jit import njit
+
+CHAR_N, CHAR_V, CHAR_U, CHAR_T, CHAR_E, CHAR_S = 78, 86, 85, 84, 69, 83  # option letters
+
+
+@njit
+def char(c: int) -> np.ndarray:
+    a = np.empty(1, dtype=np.uint8)
+    a[0] = c
+    return a
+
+
+@njit
+def int32(v: int) -> np.ndarray:
+    a = np.empty(1, dtype=np.int32)
+    a[0] = v
+    return a
+
+
+@njit
+def fortran(M: FloatArray) -> FloatArray:
+    """A C-ordered buffer holding M in column-major order (its transpose, copied)."""
+    return np.ascontiguousarray(M.T)
+
+
+@njit
+def alive(a: object, b: object, c: object) -> None:
+    """Keeps the arrays whose addresses a LAPACK call took referenced until after the call
+    (numba frees an array after its last use, which `a.ctypes.data` would be)."""
+
+
+@njit
+def fro(X: FloatArray) -> float:
+    """Frobenius norm as `riccati._fro` takes it: sqrt(vdot(X, X)) (BLAS ddot)."""
+    a = np.ascontiguousarray(X).ravel()
+    return math.sqrt(np.vdot(a, a))
+
+
+@njit
+def schur(H: FloatArray) -> tuple[int, FloatArray, FloatArray, FloatArray, FloatArray, int]:
+    """dgees (no sorting) of H (k x k), then dtrsen with the eigenvalues Re < 0 first.
+
+    Returns (info, T, Z, wr, wi, sdim): T and Z as C arrays of the mathematical matrices, wr
+    and wi the eigenvalues in the reordered order; info != 0 when either routine failed.
+    """
+    k = H.shape[0]
+    a = fortran(H)
+    wr = np.empty(k)
+    wi = np.empty(k)
+    vs = np.empty((k, k))
+    lwork = max(3 * k, 1)
+    work = np.empty(lwork)
+    bwork = np.empty(k, dtype=np.int32)
+    sdim = int32(0)
+    info = int32(0)
+    kk = int32(k)
+    jobvs, sort, lw = char(CHAR_V), char(CHAR_N), int32(lwork)
+    lapack.dgees(
+        jobvs.ctypes.data, sort.ctypes.data, 0, kk.ctypes.data, a.ctypes.data,
+        kk.ctypes.data, sdim.ctypes.data, wr.ctypes.data, wi.ctypes.data, vs.ctypes.data,
+        kk.ctypes.data, work.ctypes.data, lw.ctypes.data, bwork.ctypes.data,
+        info.ctypes.data,
+    )  # fmt: skip
+    alive((jobvs, sort, lw, kk, sdim, info), (a, wr, wi, vs, work), bwork)
+    if info[0] != 0:
+        return info[0], a.T.copy(), vs.T.copy(), wr, wi, 0
+    select = np.empty(k, dtype=np.int32)
+    for i in range(k):
+        select[i] = 1 if wr[i] < 0.0 else 0
+    m = int32(0)
+    s = np.empty(1)
+    sep = np.empty(1)
+    work2 = np.empty(max(1, k))
+    iwork = np.empty(1, dtype=np.int32)
+    job, compq, lw2, liw = char(CHAR_N), char(CHAR_V), int32(max(1, k)), int32(1)
+    lapack.dtrsen(
+        job.ctypes.data, compq.ctypes.data, select.ctypes.data, kk.ctypes.data,
+        a.ctypes.data, kk.ctypes.data, vs.ctypes.data, kk.ctypes.data, wr.ctypes.data,
+        wi.ctypes.data, m.ctypes.data, s.ctypes.data, sep.ctypes.data, work2.ctypes.data,
+        lw2.ctypes.data, iwork.ctypes.data, liw.ctypes.data, info.ctypes.data,
+    )  # fmt: skip
+    alive((job, compq, lw2, liw, kk, m, info), (a, vs, wr, wi, s, sep, work2), (select, iwork))
+    return info[0], a.T.copy(), vs.T.copy(), wr, wi, m[0]
+
+
+@njit
+def gesv(A: FloatArray, Bm: FloatArray) -> tuple[int, FloatArray]:
+    """X with A X = Bm (A (n x n), Bm (n x k)) by LAPACK dgesv; (info, X)."""
+    n = A.shape[0]
+    k = Bm.shape[1]
+    a = fortran(A)
+    b = fortran(Bm)
+    ipiv = np.empty(n, dtype=np.int32)
+    info = int32(0)
+    nn = int32(n)
+    kk = int32(k)
+    lapack.dgesv(
+        nn.ctypes.data, kk.ctypes.data, a.ctypes.data, nn.ctypes.data, ipiv.ctypes.data,
+        b.ctypes.data, nn.ctypes.data, info.ctypes.data,
+    )  # fmt: skip
+    alive((nn, kk, ipiv, info), (a, b), nn)
+    return info[0], b.T.copy()
+
+
+@njit
+def positive_definite(M: FloatArray) -> bool:
+    """True when the Cholesky factorization (dpotrf, upper) of symmetric M succeeds."""
+    n = M.shape[0]
+    a = fortran(M)
+    info = int32(0)
+    nn = int32(n)
+    uplo = char(CHAR_U)
+    lapack.dpotrf(uplo.ctypes.data, nn.ctypes.data, a.ctypes.data, nn.ctypes.data,
+                  info.ctypes.data)  # fmt: skip
+    alive((nn, info), a, uplo)
+    return info[0] == 0
+
+
+@njit
+def inv_as_scipy(S: FloatArray) -> FloatArray:
+    """S^-1 as scipy.linalg.inv (1.17) computes it for a square S: the reciprocals when S
+    is diagonal; Cholesky (dpotrf, dpotri on the upper triangle, mirrored) when it is exactly
+    symmetric and positive definite; else LU (getrf, getri). LinAlgError when S is singular."""
+    n = S.shape[0]
+    diagonal = True
+    for i in range(n):
+        for j in range(n):
+            if i != j and S[i, j] != 0.0:
+                diagonal = False
+    if diagonal:
+        out = np.zeros((n, n))
+        for i in range(n):
+            if S[i, i] == 0.0:
+                raise np.linalg.LinAlgError("singular matrix")
+            out[i, i] = 1.0 / S[i, i]
+        return out
+    symmetric = True
+    for i in range(n):
+        for j in range(i):
+            if S[i, j] != S[j, i]:
+                symmetric = False
+    if not symmetric:
+        return np.ascontiguousarray(np.linalg.inv(S))  # LU: getrf + getri
+    a = fortran(S)
+    info = int32(0)
+    nn = int32(n)
+    uplo = char(CHAR_U)
+    lapack.dpotrf(uplo.ctypes.data, nn.ctypes.data, a.ctypes.data, nn.ctypes.data,
+                  info.ctypes.data)  # fmt: skip
+    alive((nn, info), a, uplo)
+    if info[0] != 0:
+        return np.ascontiguousarray(np.linalg.inv(S))
+    lapack.dpotri(uplo.ctypes.data, nn.ctypes.data, a.ctypes.data, nn.ctypes.data,
+                  info.ctypes.data)  # fmt: skip
+    alive((nn, info), a, uplo)
+    if info[0] != 0:
+        raise np.linalg.LinAlgError("singular matrix")
+    out = np.empty((n, n))
+    for j in range(n):
+        for i in range(j + 1):
+            out[i, j] = a[j, i]  # column-major (i, j), i <= j: the upper triangle
+            out[j, i] = a[j, i]
+    return out
+
+
+@njit
+def eig_real_max(M: FloatArray) -> float:
+    """The largest real part of the eigenvalues of M (n x n), by dgees without vectors
+    (nan when the QR algorithm fails)."""
+    k = M.shape[0]
+    a = fortran(M)
+    wr = np.empty(k)
+    wi = np.empty(k)
+    vs = np.empty((1, 1))
+    lwork = max(3 * k, 1)
+    work = np.empty(lwork)
+    bwork = np.empty(k, dtype=np.int32)
+    sdim = int32(0)
+    info = int32(0)
+    kk = int32(k)
+    one = int32(1)
+    jobvs, sort, lw = char(CHAR_N), char(CHAR_N), int32(lwork)
+    lapack.dgees(
+        jobvs.ctypes.data, sort.ctypes.data, 0, kk.ctypes.data, a.ctypes.data,
+        kk.ctypes.data, sdim.ctypes.data, wr.ctypes.data, wi.ctypes.data, vs.ctypes.data,
+        one.ctypes.data, work.ctypes.data, lw.ctypes.data, bwork.ctypes.data,
+        info.ctypes.data,
+    )  # fmt: skip
+    alive((jobvs, sort, lw, kk, sdim, info, one), (a, wr, wi, vs, work), bwork)
+    if info[0] != 0:
+        return np.nan
+    return np.max(wr)
+
+
+@njit
+def balance(H: FloatArray) -> tuple[int, FloatArray, FloatArray]:
+    """(info, D^-1 H D, D) by dgebal with job "S" (scaling by powers of 2, no permutation),
+    as scipy.linalg.lapack.dgebal(H, scale=1, permute=0)."""
+    k = H.shape[0]
+    a = fortran(H)
+    scale = np.empty(k)
+    ilo = int32(0)
+    ihi = int32(0)
+    info = int32(0)
+    kk = int32(k)
+    job = char(CHAR_S)
+    lapack.dgebal(
+        job.ctypes.data, kk.ctypes.data, a.ctypes.data, kk.ctypes.data, ilo.ctypes.data,
+        ihi.ctypes.data, scale.ctypes.data, info.ctypes.data,
+    )  # fmt: skip
+    alive((job, kk, ilo, ihi, info), a, scale)
+    return info[0], a.T.copy(), scale
+
+
+@njit
+def cluster_condition(T: FloatArray, select: np.ndarray, lwork: int) -> float:
+    """s of dtrsen job "E" (no Schur vectors): the reciprocal condition number of the
+    eigenvalues of the quasi-triangular T (k x k) flagged in select, as
+    scipy.linalg.lapack.dtrsen(select, T, T, job="E", wantq=0, lwork=lwork); 0 where LAPACK
+    refuses the arguments (its s is then not set)."""
+    k = T.shape[0]
+    a = fortran(T)
+    q = np.empty(1)
+    wr = np.empty(k)
+    wi = np.empty(k)
+    m = int32(0)
+    s = np.zeros(1)
+    sep = np.zeros(1)
+    work = np.empty(max(1, lwork))
+    iwork = np.empty(1, dtype=np.int32)
+    info = int32(0)
+    kk = int32(k)
+    one = int32(1)
+    lw = int32(lwork)
+    job, compq = char(CHAR_E), char(CHAR_N)
+    sel = select.astype(np.int32)
+    lapack.dtrsen(
+        job.ctypes.data, compq.ctypes.data, sel.ctypes.data, kk.ctypes.data,
+        a.ctypes.data, kk.ctypes.data, q.ctypes.data, one.ctypes.data, wr.ctypes.data,
+        wi.ctypes.data, m.ctypes.data, s.ctypes.data, sep.ctypes.data, work.ctypes.data,
+        lw.ctypes.data, iwork.ctypes.data, one.ctypes.data, info.ctypes.data,
+    )  # fmt: skip
+    alive((job, compq, kk, m, info, one, lw), (a, q, wr, wi, s, sep, work), (sel, iwork))
+    return s[0]
