@@ -201,7 +201,8 @@ class _Run:
         Q = getattr(ctrl, "Q", None)
         riccati = isinstance(Q, np.ndarray) and Q.shape == (model.n, model.n)
         estimate = self.setup.estimator is not None and self.setup.sensors is not None
-        a.allocate_checks(estimate=estimate, riccati=riccati)
+        limits = self.setup.plant.at_limit() is not None
+        a.allocate_checks(estimate=estimate, riccati=riccati, limits=limits)
         if riccati:
             L = getattr(ctrl, "L", None)
             a.ctrl_Q = np.array(Q, dtype=np.float64)
@@ -327,6 +328,10 @@ class _Run:
         if self.input_noise is not None:
             u_applied = u + self.rng_disturbance.standard_normal(len(u)) * self.input_noise
         self.timed("plant_s", lambda: plant.advance(u_applied, self.dt))
+        if self.arrays.at_limit is not None:
+            lim = plant.at_limit()
+            if lim is not None:
+                self.arrays.at_limit[k] = lim
         if est is not None:
             assert sensors is not None
             u_pred = sensors.input_for_prediction(u, plant.measured_input(), k, self.rng_odometry)

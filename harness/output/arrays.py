@@ -64,6 +64,8 @@ class RunArrays:
     P_ctrl, A_lin, B_lin: (N x n x n), (N x n x n), (N x n x m) the Riccati solution and
       the linearization the controller's feedback used at each step (nan before a solve).
     ctrl_Q: (n x n) the controller's Q; ctrl_L: (n x k) its L (None: I).
+    at_limit: (N x m) bool, each input's actuators at a limit at the end of the step's
+      period (plants with limits: the MuJoCo ones).
     """
 
     state_names: tuple[str, ...]
@@ -96,6 +98,7 @@ class RunArrays:
     B_lin: FloatArray | None = None
     ctrl_Q: FloatArray | None = None
     ctrl_L: FloatArray | None = None
+    at_limit: np.ndarray | None = None
 
     @staticmethod
     def allocate(
@@ -167,10 +170,13 @@ class RunArrays:
             **{k: getattr(self, k) for k in _CHECK_STATIC},
         )
 
-    def allocate_checks(self, *, estimate: bool, riccati: bool) -> None:
-        """Allocate (nan) the per-step arrays of the consistency check (estimate) and of
-        the attenuation check (riccati) for the N samples of this run."""
+    def allocate_checks(self, *, estimate: bool, riccati: bool, limits: bool = False) -> None:
+        """Allocate (nan) the per-step arrays of the consistency check (estimate), of
+        the attenuation check (riccati) and (False) the actuator-limit flags (limits) for
+        the N samples of this run."""
         N, n, m = len(self.t), len(self.state_names), len(self.input_names)
+        if limits:
+            self.at_limit = np.zeros((N, m), dtype=bool)
         if estimate:
             self.P_hat = np.full((N, n, n), np.nan)
             self.x_prior = np.full((N, n), np.nan)
@@ -200,7 +206,7 @@ _ARRAY_FIELDS = (
 )
 # Per-step arrays (trimmed with the run) and static ones of the consistency and
 # attenuation checks.
-_CHECK_SERIES = ("P_hat", "x_prior", "P_prior", "z_meas", "P_ctrl", "A_lin", "B_lin")
+_CHECK_SERIES = ("P_hat", "x_prior", "P_prior", "z_meas", "P_ctrl", "A_lin", "B_lin", "at_limit")
 _CHECK_STATIC = ("meas_std", "ctrl_Q", "ctrl_L")
 # The .npz key prefix of a diagnostic series ("diag__controller.e_x").
 _DIAG = "diag__"

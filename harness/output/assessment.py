@@ -232,7 +232,9 @@ def assess(
         path_frame_assessment(
             state_names=a.state_names, t=a.t, x=a.x, x_ref=a.x_ref, window_s=window_s
         ),
-        effort_assessment(input_names=a.input_names, t=a.t, u=a.u, u_min=u_min, u_max=u_max),
+        effort_assessment(
+            input_names=a.input_names, t=a.t, u=a.u, u_min=u_min, u_max=u_max, at_limit=a.at_limit
+        ),
     ]
     if (
         a.x_hat is not None

@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
+import numpy as np
+
 from unimoto.harness.output.arrays import GeomVisual
 from unimoto.models.base import FloatArray, Model
 
@@ -63,3 +65,7 @@ class Plant(Protocol):
 
     def body_poses(self) -> tuple[FloatArray, FloatArray] | None:
         """World positions (nbody x 3) and wxyz quaternions (nbody x 4), or None."""
+
+    def at_limit(self) -> np.ndarray | None:
+        """(m,) bool: each paper input whose actuators were at a force, control or rate
+        limit at the end of the last advance; None for a plant without limits."""

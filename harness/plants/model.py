@@ -58,3 +58,6 @@ class ModelPlant:
 
     def body_poses(self) -> tuple[FloatArray, FloatArray] | None:
         return None
+
+    def at_limit(self) -> np.ndarray | None:
+        return None  # the paper's model has no actuator limits

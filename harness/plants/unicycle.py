@@ -22,6 +22,7 @@ from unimoto.harness.output.arrays import GeomVisual
 from unimoto.harness.plants.base import PlantFailure
 from unimoto.harness.plants.geometry import body_names, visual_geoms
 from unimoto.harness.plants.health import instability, route_warnings
+from unimoto.harness.plants.limits import saturated
 from unimoto.harness.shipped import mjcf_path
 from unimoto.models.base import FloatArray, Model, wrap_angle
 from unimoto.models.unicycle import unicycle_model
@@ -156,6 +157,7 @@ class MujocoUnicyclePlant:
 
         self._rest_height, self._rest_tilt = self._settle()
         self._cmd = np.zeros(2)  # wheel-speed commands now on the servos [rad/s]
+        self._limited = False  # a wheel at its rate, speed or torque limit (last advance)
         self._theta = 0.0  # unwrapped heading [rad]
         self._failure: PlantFailure | None = None
         self.reset(np.zeros(3), np.zeros(2))
@@ -232,6 +234,10 @@ class MujocoUnicyclePlant:
                 mujoco.mj_step(m, d, chunk)
                 done += chunk
             self._unwrap_heading()
+        # Still rate-limited at the period's end, or a servo at its speed / torque range.
+        self._limited = not np.array_equal(self._cmd, target) or bool(
+            saturated(m, d, self._act).any()
+        )
 
     def state(self) -> FloatArray:
         """(x [m], y [m], theta [rad]) of the axle centre; theta unwrapped (continuous)."""
@@ -269,6 +275,11 @@ class MujocoUnicyclePlant:
                 "fell", f"chassis tilted {tilt:.2f} rad > {_MAX_TILT} rad (tipped over)"
             )
         return None
+
+    def at_limit(self) -> np.ndarray | None:
+        """(v, omega) both flagged when a wheel was at a limit at the end of the last advance
+        (each wheel serves both inputs)."""
+        return np.array([self._limited, self._limited])
 
     def body_poses(self) -> tuple[FloatArray, FloatArray] | None:
         """World positions (nbody x 3) and wxyz quaternions (nbody x 4) of `body_names`."""

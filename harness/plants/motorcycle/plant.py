@@ -23,6 +23,7 @@ from unimoto.harness.output.arrays import GeomVisual
 from unimoto.harness.plants.base import ROLL_LIMIT_RAD, PlantFailure
 from unimoto.harness.plants.geometry import body_names, visual_geoms
 from unimoto.harness.plants.health import instability, route_warnings
+from unimoto.harness.plants.limits import saturated
 from unimoto.harness.plants.motorcycle.frame import ground_contact, rolling_radius, yaw_pitch_roll
 from unimoto.harness.plants.motorcycle.identify import (
     Identity,
@@ -327,6 +328,13 @@ class MujocoMotorcyclePlant:
         if abs(phi) > ROLL_LIMIT_RAD:
             return PlantFailure("fell", f"roll {phi:+.2f} rad exceeds 1 rad")
         return None
+
+    def at_limit(self) -> np.ndarray | None:
+        """(v_dot, delta_dot): the drive servo, and either steering servo, at its force or
+        control range at the end of the last advance."""
+        p = self._parts
+        sat = saturated(self.mjmodel, self.mjdata, np.array([p.act_drive, p.act_steer, p.act_rate]))
+        return np.array([sat[0], sat[1] or sat[2]])
 
     def body_poses(self) -> tuple[FloatArray, FloatArray] | None:
         """World positions (nbody-1 x 3) and wxyz quaternions (nbody-1 x 4), world left out."""
