@@ -22,7 +22,7 @@ from unimoto.harness.output.arrays import GeomVisual
 from unimoto.harness.plants.base import PlantFailure
 from unimoto.harness.plants.geometry import body_names, visual_geoms
 from unimoto.harness.plants.health import instability, route_warnings
-from unimoto.harness.plants.limits import saturated
+from unimoto.harness.plants.limits import ActuatorLimits
 from unimoto.harness.shipped import mjcf_path
 from unimoto.models.base import FloatArray, Model, wrap_angle
 from unimoto.models.unicycle import unicycle_model
@@ -158,6 +158,7 @@ class MujocoUnicyclePlant:
         self._rest_height, self._rest_tilt = self._settle()
         self._cmd = np.zeros(2)  # wheel-speed commands now on the servos [rad/s]
         self._limited = False  # a wheel at its rate, speed or torque limit (last advance)
+        self._limits = ActuatorLimits.of(m, self._act)
         self._theta = 0.0  # unwrapped heading [rad]
         self._failure: PlantFailure | None = None
         self.reset(np.zeros(3), np.zeros(2))
@@ -236,7 +237,7 @@ class MujocoUnicyclePlant:
             self._unwrap_heading()
         # Still rate-limited at the period's end, or a servo at its speed / torque range.
         self._limited = not np.array_equal(self._cmd, target) or bool(
-            saturated(m, d, self._act).any()
+            self._limits.saturated(d).any()
         )
 
     def state(self) -> FloatArray:

@@ -23,7 +23,7 @@ from unimoto.harness.output.arrays import GeomVisual
 from unimoto.harness.plants.base import ROLL_LIMIT_RAD, PlantFailure
 from unimoto.harness.plants.geometry import body_names, visual_geoms
 from unimoto.harness.plants.health import instability, route_warnings
-from unimoto.harness.plants.limits import saturated
+from unimoto.harness.plants.limits import ActuatorLimits
 from unimoto.harness.plants.motorcycle.frame import ground_contact, rolling_radius, yaw_pitch_roll
 from unimoto.harness.plants.motorcycle.identify import (
     Identity,
@@ -126,6 +126,10 @@ class MujocoMotorcyclePlant:
         self.timestep = timestep
         self.mass_scale = mass_scale
         self._parts = parts = Parts.of(m)
+        # The servos behind (v_dot, delta_dot): drive; steering position and rate.
+        self._limits = ActuatorLimits.of(
+            m, np.array([parts.act_drive, parts.act_steer, parts.act_rate])
+        )
         self.params: MotorcycleParams = nominal.params
         self.model = motorcycle_model(nominal.params)
         self.gyro_kappa = nominal.gyro_kappa
@@ -332,8 +336,7 @@ class MujocoMotorcyclePlant:
     def at_limit(self) -> np.ndarray | None:
         """(v_dot, delta_dot): the drive servo, and either steering servo, at its force or
         control range at the end of the last advance."""
-        p = self._parts
-        sat = saturated(self.mjmodel, self.mjdata, np.array([p.act_drive, p.act_steer, p.act_rate]))
+        sat = self._limits.saturated(self.mjdata)
         return np.array([sat[0], sat[1] or sat[2]])
 
     def body_poses(self) -> tuple[FloatArray, FloatArray] | None:
