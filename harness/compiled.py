@@ -1,7 +1,8 @@
 """The compiled path: whether it runs, and compiling (or loading) its kernels once.
 
 The built-in controllers and estimators have compiled twins (controllers/compiled,
-estimators/compiled) that give the reference implementation's results bit for bit.
+estimators/compiled) that give the reference implementation's results bit for bit (every
+shipped scenario, full length, metrics and trajectories: tests/test_compiled_path.py).
 UNIMOTO_COMPILED=1 in the environment runs them, UNIMOTO_COMPILED=0 the reference path
 (the pure-Python code); unset, DEFAULT decides. A plugin, or a component without a twin,
 runs its Python code either way; the metrics say which parts ran compiled.
@@ -30,7 +31,7 @@ from unimoto.models.base import FloatArray
 
 ENV = "UNIMOTO_COMPILED"
 # The path a run takes when ENV is not set: "1" compiled, "0" the reference path.
-DEFAULT = "0"
+DEFAULT = "1"
 
 _warm_s: float | None = None
 
@@ -198,6 +199,8 @@ def _observability_test(
     code, prm = enc
     C = np.ascontiguousarray(np.eye(len(names))[idx])
 
+    seen: dict[bytes, tuple[str, ...]] = {}  # the names of each verdict, made once
+
     def test(x: FloatArray, u: FloatArray) -> tuple[str, ...]:
         flags = unobservable_at(
             code,
@@ -207,6 +210,10 @@ def _observability_test(
             C,
             1e-9,
         )
-        return tuple(n for n, f in zip(names, flags, strict=True) if f)
+        key = flags.tobytes()
+        out = seen.get(key)
+        if out is None:
+            out = seen[key] = tuple(n for n, f in zip(names, flags, strict=True) if f)
+        return out
 
     return test
