@@ -190,8 +190,8 @@ def run(
         **assessed.entries,
         **_outcome_extras(loop),
         "warnings": warnings,
-        "recording": str(paths[1]) if paths else None,
-        "arrays": str(paths[2]) if paths else None,
+        # The files' paths; a run that writes nothing (out_dir None) has no such keys.
+        **({"recording": str(paths[1]), "arrays": str(paths[2])} if paths else {}),
         "provenance": fingerprint(scenario_yaml),
     }
     if paths is None:

@@ -19,7 +19,8 @@ FRESH = """\
 import json, unimoto
 out = unimoto.run("unicycle_circle", out_dir=None)
 print(json.dumps({"rmse": out.rmse, "status": out.status, "n": len(out.t),
-                  "paths": [out.json_path, out.rrd_path, out.npz_path]}))
+                  "paths": [out.json_path, out.rrd_path, out.npz_path],
+                  "files": [k for k in ("recording", "arrays") if k in out.metrics]}))
 """
 
 
@@ -30,6 +31,7 @@ def test_fresh_interpreter_in_memory_equals_the_cli(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr
     mem = json.loads(res.stdout)
     assert mem["status"] == "ok" and mem["paths"] == [None, None, None]
+    assert mem["files"] == []  # the metrics name no recording or arrays file
     assert list(tmp_path.iterdir()) == []  # nothing written
     run = cli("run", "unicycle_circle", "--out", str(tmp_path / "out"), cwd=tmp_path)
     assert run.returncode == 0, run.stderr

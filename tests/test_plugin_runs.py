@@ -119,6 +119,8 @@ def test_run_records_plugin_name_params_and_diagnostics(user: Path) -> None:
     assert plugin["factory"] == "userplug:make"
     assert plugin["params"] == {"k1": 2.0, "k2": 3.0}
     assert plugin["diagnostics"] == ["e_x", "e_y"]
+    shown = cli("inspect", str(out / "plug.json"), cwd=user)
+    assert "controller: userplug:make k1=2.0,k2=3.0  estimator: none" in shown.stdout
     # The law converges: the late error is far below the 0.42 m start.
     assert m["late_rmse"]["x"] < 1e-2 and m["late_rmse"]["y"] < 1e-2
     # The recording carries the same record, and the diagnostics as series.

@@ -27,6 +27,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from unimoto.harness.output.arrays import RunArrays, angle_indices, load_arrays, tracking_errors
+from unimoto.harness.output.describe import method_name
 from unimoto.models.errors import ScenarioError
 
 DEFAULT_METRICS = ("rmse", "late_rmse")
@@ -45,18 +46,6 @@ class ComparedRun:
     json_path: Path
     metrics: dict[str, Any]
     arrays: RunArrays | None
-
-
-def controller_name(m: dict[str, Any]) -> str:
-    """The controller as a table shows it: the built-in kind, or the plugin's name and params."""
-    plugin = (m.get("plugins") or {}).get("controller")
-    if not plugin:
-        return str(m.get("controller", "?"))
-    name = plugin.get("factory") or plugin.get("object") or "plugin"
-    params = plugin.get("params") or {}
-    if params:
-        name += " " + ",".join(f"{k}={v}" for k, v in params.items())
-    return str(name)
 
 
 def read_metrics(path: Path) -> dict[str, Any]:
@@ -166,7 +155,7 @@ def table_rows(
         m = r.metrics
         cells = [
             r.label,
-            controller_name(m),
+            method_name(m),
             str(m.get("status")),
             _num(position_rmse(m)),
             _num(position_rmse(m, "late_rmse")),

@@ -28,11 +28,23 @@ def _fmt_errors(values: Any) -> str:
     return "  ".join(parts)
 
 
+def method_name(m: dict[str, Any], role: str = "controller") -> str:
+    """The controller (or estimator) of a run's metrics: the built-in kind, or a plugin's
+    factory (or object type) and params."""
+    plugin = (m.get("plugins") or {}).get(role)
+    if not plugin:
+        return str(m.get(role, "-"))
+    name = str(plugin.get("factory") or plugin.get("object") or "plugin")
+    params = plugin.get("params") or {}
+    return name + (" " + ",".join(f"{k}={v}" for k, v in params.items()) if params else "")
+
+
 def describe_metrics(m: dict[str, Any]) -> list[str]:
     """The lines that describe a metrics dict (DESIGN.md section 2.3)."""
     lines = [
         f"scenario: {m.get('scenario', '-')}  vehicle: {m.get('vehicle', '-')}  "
         f"plant: {m.get('plant', '-')}",
+        f"controller: {method_name(m)}  estimator: {method_name(m, 'estimator')}",
         f"status: {m.get('status', '-')}" + (f"  ({m['message']})" if m.get("message") else ""),
     ]
     if "sim_time_s" in m or "wall_time_s" in m:
