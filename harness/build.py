@@ -251,7 +251,13 @@ def build(scn: Scenario, plants: PlantCache | None = None, *, source: str = "") 
         from unimoto.models.motorcycle import motorcycle_model
 
         model = motorcycle_model(params or MotorcycleParams())
-    reference = build_reference(scn, model, params)
+    if plants is None:
+        reference = build_reference(scn, model, params)
+    else:  # the owner's runs share the references of identical settings
+        rc = scn.reference
+        wps = None if rc.waypoints is None else tuple(tuple(p) for p in rc.waypoints)
+        key = (scn.vehicle, rc.path, rc.speed, rc.size, wps, params)
+        reference = plants.references.get(key, lambda: build_reference(scn, model, params))
     controller = build_controller(scn, model, source=source)
     sensors = None
     estimator = None

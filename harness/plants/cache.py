@@ -13,13 +13,16 @@ from __future__ import annotations
 from collections.abc import Callable, Hashable
 
 from unimoto.harness.plants.base import Plant
+from unimoto.harness.references.cache import ReferenceCache
 
 
 class PlantCache:
-    """Plants by configuration key, built on first use."""
+    """Plants by configuration key, built on first use; `references` keeps the references
+    built for the same owner's runs (harness/references/cache.py)."""
 
     def __init__(self) -> None:
         self._plants: dict[Hashable, Plant] = {}
+        self.references = ReferenceCache()
 
     def get(self, key: Hashable, make: Callable[[], Plant]) -> Plant:
         """The plant for `key`, built by `make()` the first time."""
