@@ -1,11 +1,14 @@
-"""Benchmarks of the whole loop, measured side by side in one process (or its children).
+"""Benchmarks of whole runs, measured side by side in one process (or its children).
 
-- loop vs physics: a 30 s motorcycle run (H-infinity control at 100 Hz, H-infinity
-  Kalman filter, 1 kHz physics, recording on) against bare MuJoCo stepping of the
-  same model for the same simulated time; the same run with `controller.solver: scipy`;
-- the recording's share of the run's wall time;
-- a sweep of 8 cells with 2 jobs against 1 job;
-- the peak resident memory of a 60 s motorcycle run (a child process).
+- loop and run against the run's physics: the 30 s motorcycle lane change and the 40 s
+  unicycle circle, on the compiled path and on the reference path, against (a) the replay
+  of the run's own recorded controls with gravity on (replay.py: the physics the run needs)
+  and (b) gravity-off stepping of the same model for the same simulated time (bare.py:
+  contact-free physics, reported as such);
+- sweeps of 16 cells: --jobs 2 on the compiled against the reference path, and --jobs 2
+  against --jobs 1;
+- the peak resident memory of a 60 s motorcycle run and the start-up the compiled kernels
+  add with a warm disk cache (fresh child processes).
 
 Figures are ratios of times taken in the same run of the benchmark, so they mean
 something on a shared, noisy machine; absolute seconds are printed for context.
@@ -17,117 +20,162 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
-from unimoto.harness import shipped
+from unimoto.harness import compiled, shipped
 from unimoto.harness.scenario import Scenario, validate
 
-# The benchmark runs the shipped lane-change scenario (H-infinity control on the
-# H-infinity Kalman filter), so its figures describe what users run.
-MOTO_BENCH: dict[str, Any] = {
-    **yaml.safe_load(shipped.scenarios_dir().joinpath("motorcycle_lane_change.yaml").read_text()),
-    "name": "bench_motorcycle",
-}
+# The shipped scenarios the issue names: what users run.
+VEHICLES = {"motorcycle": "motorcycle_lane_change", "unicycle": "unicycle_circle"}
+
+
+def _tree(name: str) -> dict[str, Any]:
+    tree = yaml.safe_load(shipped.scenarios_dir().joinpath(f"{name}.yaml").read_text())
+    assert isinstance(tree, dict)
+    return tree
 
 
 def _scenario(tree: dict[str, Any], **changes: Any) -> Scenario:
     t = yaml.safe_load(yaml.safe_dump(tree))
-    for dotted, value in changes.items():
-        node = t
-        *parents, leaf = dotted.split("__")
-        for p in parents:
-            node = node[p]
-        node[leaf] = value
+    t.update(changes)
     return validate(t, source="<bench>")
 
 
-def bench_run(out_dir: Path) -> dict[str, float]:
-    """Loop vs bare physics, the scipy solver beside it, and the recording's share."""
+@contextmanager
+def _path(flag: str) -> Iterator[None]:
+    """UNIMOTO_COMPILED=flag for the duration (the compiled or the reference path)."""
+    old = os.environ.get(compiled.ENV)
+    os.environ[compiled.ENV] = flag
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ[compiled.ENV]
+        else:
+            os.environ[compiled.ENV] = old
+
+
+def bench_vehicle(vehicle: str, out_dir: Path) -> dict[str, Any]:
+    """Loop and whole run of the vehicle's scenario against its replay and gravity-off physics.
+
+    Returns seconds (loop_s, run_s on the compiled path; *_reference_s on the reference
+    path; replay_s; gravity_off_s), the ratios, the stages of the compiled loop, and whether
+    the replay reproduced the run bit for bit.
+    """
     from unimoto.harness.bench.bare import bare_step_seconds
-    from unimoto.harness.build import build_plant
+    from unimoto.harness.bench.replay import mujoco_of, record_controls, replay_seconds
+    from unimoto.harness.build import build
     from unimoto.harness.plants.cache import PlantCache
+    from unimoto.harness.references.table import TabulatedReference
     from unimoto.harness.run import run
 
-    fast = _scenario(MOTO_BENCH)
-    scipy_scn = _scenario(MOTO_BENCH, name="bench_motorcycle_scipy", controller__solver="scipy")
+    scn = _scenario(_tree(VEHICLES[vehicle]), name=f"bench_{vehicle}")
     plants = PlantCache()
-    run(scenario=fast, out_dir=out_dir, plants=plants)  # warm-up: imports, MJCF compile
-    res_fast = run(scenario=fast, out_dir=out_dir, plants=plants).metrics
-    res_scipy = run(scenario=scipy_scn, out_dir=out_dir, plants=plants).metrics
-    plant = build_plant(fast, plants)  # the plant of the runs above
-    plant.reset(*_initial(fast))
-    bare = bare_step_seconds(plant.mjmodel, plant.mjdata, fast.duration)  # type: ignore[attr-defined]
-    wall_fast = float(res_fast["wall_time_s"])
-    wall_scipy = float(res_scipy["wall_time_s"])
-    rec = float(res_fast["timing"]["recording_s"])
+    compiled.warm()
+    with _path("1"):
+        run(scenario=scn, out_dir=out_dir, plants=plants)  # warm-up: imports, MJCF, caches
+        fast = run(scenario=scn, out_dir=out_dir, plants=plants)
+    with _path("0"):
+        ref = run(scenario=scn, out_dir=out_dir, plants=plants)
+    setup = build(scn, plants)
+    dt = 1.0 / scn.controller.rate_hz
+    n = int(round(scn.duration / dt))
+    table = TabulatedReference(setup.reference, dt=dt, n_steps=n)  # type: ignore[arg-type]
+    x0 = np.array(table.state(0.0), dtype=np.float64)
+    for name, off in scn.initial_error.items():
+        x0[setup.model.index(name)] += off
+    u0 = np.asarray(table.input(0.0), dtype=np.float64)
+    arrays = fast.arrays
+    rec = record_controls(setup.plant, x0, u0, arrays.u[:-1], dt)
+    same = bool(np.array_equal(setup.plant.state(), arrays.x[-1]))
+    m, d = mujoco_of(setup.plant)
+    replay_s, reached = replay_seconds(m, rec)
+    setup.plant.reset(x0, u0)
+    gravity_off_s = bare_step_seconds(m, d, scn.duration)
+    fm, rm = fast.metrics, ref.metrics
+    loop_s, run_s = float(fm["timing"]["loop_s"]), float(fm["wall_time_s"])
+    loop_ref, run_ref = float(rm["timing"]["loop_s"]), float(rm["wall_time_s"])
     return {
-        "status_fast": res_fast["status"] == "ok",
-        "bare_mujoco_s": bare,
-        "run_fast_s": wall_fast,
-        "run_scipy_s": wall_scipy,
-        "run_over_bare": wall_fast / bare,
-        "run_scipy_over_bare": wall_scipy / bare,
-        "recording_s": rec,
-        "recording_share": rec / wall_fast,
+        "scenario": VEHICLES[vehicle],
+        "status": fm["status"],
+        "path": fm["path"],
+        "compiled_parts": fm["compiled_parts"],
+        "same_rmse_as_reference": fm["rmse"] == rm["rmse"],
+        "replay_reproduces_run": same and reached,
+        "loop_s": loop_s,
+        "run_s": run_s,
+        "loop_reference_s": loop_ref,
+        "run_reference_s": run_ref,
+        "replay_s": replay_s,
+        "gravity_off_s": gravity_off_s,
+        "loop_over_replay": loop_s / replay_s,
+        "run_over_replay": run_s / replay_s,
+        "loop_over_gravity_off": loop_s / gravity_off_s,
+        "run_over_gravity_off": run_s / gravity_off_s,
+        "loop_reference_over_replay": loop_ref / replay_s,
+        "run_reference_over_replay": run_ref / replay_s,
+        "stages_s": {k: float(v) for k, v in fm["timing"].items() if k != "loop_s"},
     }
 
 
-def _initial(scn: Scenario) -> tuple[Any, Any]:
-    from unimoto.harness.build import build
-
-    setup = build(scn)
-    return setup.reference.state(0.0), setup.reference.input(0.0)
-
-
-def bench_sweep(out_dir: Path, *, cells: int = 8) -> dict[str, Any]:
-    """The same sweep of `cells` motorcycle runs with --jobs 1 and --jobs 2.
-
-    Each is a fresh `unimoto sweep` process, as a user runs it: imports, the
-    workers' start and the MJCF compile are part of what is timed.
-    """
-    tree = yaml.safe_load(yaml.safe_dump(MOTO_BENCH))
+def bench_sweep(out_dir: Path, *, cells: int = 16) -> dict[str, Any]:
+    """A sweep of `cells` motorcycle runs: --jobs 2 compiled, --jobs 2 reference, --jobs 1
+    compiled, each a fresh `unimoto sweep` process as a user runs it (imports, workers'
+    start, MJCF compile and the kernels' cache load are part of what is timed)."""
+    tree = _tree(VEHICLES["motorcycle"])
     tree["name"] = "bench_sweep"
     scn_path = out_dir / "bench_sweep.yaml"
     scn_path.write_text(yaml.safe_dump(tree))
-    grid = "plant.mass_scale=" + ",".join(f"{1.0 + 0.1 * k:.1f}" for k in range(cells))
-    times: dict[int, float] = {}
-    tables: dict[int, str] = {}
-    for jobs in (1, 2):
-        sweep_out = out_dir / f"sweep_j{jobs}"
+    grid = "plant.mass_scale=" + ",".join(f"{1.0 + 0.02 * k:.2f}" for k in range(cells))
+    times: dict[str, float] = {}
+    tables: dict[str, str] = {}
+    for label, jobs, flag in (
+        ("compiled_j2", 2, "1"),
+        ("reference_j2", 2, "0"),
+        ("compiled_j1", 1, "1"),
+    ):
+        sweep_out = out_dir / f"sweep_{label}"
         t0 = time.perf_counter()
         proc = _cli(
-            ["sweep", str(scn_path), "--grid", grid, "--jobs", str(jobs), "--out", str(sweep_out)]
+            ["sweep", str(scn_path), "--grid", grid, "--jobs", str(jobs), "--out", str(sweep_out)],
+            {compiled.ENV: flag},
         )
-        times[jobs] = time.perf_counter() - t0
+        times[label] = time.perf_counter() - t0
         if proc.returncode != 0:
-            raise RuntimeError(f"sweep --jobs {jobs} failed: {proc.stderr.strip()[-300:]}")
-        tables[jobs] = (sweep_out / "sweep_bench_sweep.csv").read_text()
+            raise RuntimeError(f"sweep {label} failed: {proc.stderr.strip()[-300:]}")
+        tables[label] = (sweep_out / "sweep_bench_sweep.csv").read_text()
     return {
         "sweep_cells": cells,
-        "sweep_jobs1_s": times[1],
-        "sweep_jobs2_s": times[2],
-        "sweep_speedup": times[1] / times[2],
-        "sweep_same_table": tables[1] == tables[2],
+        "sweep_compiled_j2_s": times["compiled_j2"],
+        "sweep_reference_j2_s": times["reference_j2"],
+        "sweep_compiled_j1_s": times["compiled_j1"],
+        "sweep_compiled_over_reference": times["reference_j2"] / times["compiled_j2"],
+        "sweep_jobs2_over_jobs1": times["compiled_j1"] / times["compiled_j2"],
+        "sweep_runs_per_minute_compiled_j2": 60.0 * cells / times["compiled_j2"],
+        "sweep_runs_per_minute_reference_j2": 60.0 * cells / times["reference_j2"],
+        "sweep_same_table_jobs": tables["compiled_j1"] == tables["compiled_j2"],
     }
 
 
-def _cli(args: list[str]) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "CI": "true"}
+def _cli(args: list[str], env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "unimoto", *args],
         capture_output=True,
         text=True,
-        env=env,
+        env={**os.environ, "CI": "true", **(env or {})},
         timeout=1800,
     )
 
 
 def bench_memory(out_dir: Path) -> dict[str, float]:
     """Peak resident memory [MB] of a 60 s motorcycle run in a fresh child process."""
-    tree = yaml.safe_load(yaml.safe_dump(MOTO_BENCH))
+    tree = _tree(VEHICLES["motorcycle"])
     tree["duration"] = 60.0
     tree["name"] = "bench_motorcycle_60s"
     scn_path = out_dir / "bench_motorcycle_60s.yaml"
@@ -136,15 +184,29 @@ def bench_memory(out_dir: Path) -> dict[str, float]:
         "import resource, sys; from unimoto.harness.cli import main; rc = main(sys.argv[1:]); "
         "print('MAXRSS_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(rc)"
     )
-    env = {**os.environ, "CI": "true"}
     proc = subprocess.run(
         [sys.executable, "-c", code, "run", str(scn_path), "--out", str(out_dir)],
         capture_output=True,
         text=True,
-        env=env,
+        env={**os.environ, "CI": "true"},
         timeout=600,
     )
     line = [ln for ln in proc.stdout.splitlines() if ln.startswith("MAXRSS_KB")]
     if not line:
         raise RuntimeError(f"memory run failed: {proc.stderr.strip()[-300:]}")
     return {"peak_rss_mb": int(line[0].split()[1]) / 1024.0, "memory_run_exit": proc.returncode}
+
+
+def bench_warm_start() -> dict[str, float]:
+    """Seconds a fresh process spends loading the compiled kernels from a warm disk cache
+    (`compiled.warm()` after the harness is imported: numba's import included)."""
+    compiled.warm()  # the cache is warm from here on
+    code = (
+        "import time; import unimoto.harness.run; from unimoto.harness import compiled; "
+        "t = time.perf_counter(); compiled.warm(); print('WARM_S', time.perf_counter() - t)"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("WARM_S")]
+    if not line:
+        raise RuntimeError(f"warm start failed: {proc.stderr.strip()[-300:]}")
+    return {"warm_start_s": float(line[0].split()[1])}

@@ -1,4 +1,8 @@
-"""Benchmarks of the per-step work; `python -m unimoto.harness.bench.report` prints the table.
+"""The benchmark table; `unimoto bench` (or `python -m unimoto.harness.bench.report`) prints it.
+
+`bench_riccati_compiled` times the compiled Riccati solve (controllers/compiled/riccati.py,
+checks included) against a bare scipy.linalg.solve_continuous_are call on the same problem:
+scipy's own time, none of the project's checks added to it.
 
 `bench_riccati` times the Riccati solve of the H-infinity controller (eq. 7.102)
 at seeded operating points, the way the controller calls it: scipy's CARE (the
@@ -20,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from unimoto.controllers.riccati import AreSolution, Method, solve_hinf_are
 from unimoto.models import motorcycle, unicycle
@@ -187,14 +192,76 @@ def format_riccati(results: dict[str, dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
-TARGETS = {
+def _bare_scipy(pb: _Problem, p: _Point) -> object:
+    """A bare scipy.linalg.solve_continuous_are call on eq. 7.102 (B_aug = [B I],
+    R = diag(r/2 I, -rho^2 I)): scipy's time alone, no checks."""
+    n, m = p.B.shape
+    Baug = np.hstack([p.B, np.eye(n)])
+    R = np.diag(np.r_[np.full(m, 0.5 * pb.r), np.full(n, -pb.rho * pb.rho)])
+    return scipy.linalg.solve_continuous_are(p.A, Baug, pb.Q, R)
+
+
+def _bench_compiled_problem(pb: _Problem, repeats: int) -> dict[str, float]:
+    from unimoto.controllers.compiled import riccati as cr
+
+    pts, K = pb.points, len(pb.points)
+    cr.solve_are(pts[0].A, pts[0].B, pb.Q, r=pb.r, rho=pb.rho)  # compile or load
+    diffs = []
+    for p in pts:
+        status, P = cr.solve_are(p.A, p.B, pb.Q, r=pb.r, rho=pb.rho)
+        ref = np.asarray(_bare_scipy(pb, p))
+        diffs.append(float(np.linalg.norm(P - ref) / np.linalg.norm(ref)) if status == 0 else 1.0)
+
+    def scipy_call(k: int) -> object:
+        return _bare_scipy(pb, pts[k % K])
+
+    def compiled_call(k: int) -> object:
+        p = pts[k % K]
+        return cr.solve_are(p.A, p.B, pb.Q, r=pb.r, rho=pb.rho)
+
+    scipy_us = _median_us(scipy_call, repeats)
+    fast_us = _median_us(compiled_call, repeats)
+    return {
+        "n": float(pts[0].A.shape[0]),
+        "scipy_bare_us": scipy_us,
+        "compiled_us": fast_us,
+        "ratio": scipy_us / fast_us,
+        "max_rel_diff": max(diffs),
+    }
+
+
+def bench_riccati_compiled(*, repeats: int = 300, seed: int = 0) -> dict[str, dict[str, float]]:
+    """Median microseconds per solve of eq. 7.102: the compiled solve (checks included)
+    against a bare scipy.linalg.solve_continuous_are call on the same problems.
+
+    Returns {problem name: {"scipy_bare_us", "compiled_us", "ratio", "max_rel_diff" (the
+    compiled P against scipy's, over the operating points), "n"}}.
+    """
+    rng = np.random.default_rng(seed)
+    problems = (_unicycle_problem(rng), _seven_state_problem(rng))
+    return {pb.name: _bench_compiled_problem(pb, repeats) for pb in problems}
+
+
+# Each figure's target (the issue's "done" line); the JSON and the table carry them.
+TARGETS: dict[str, tuple[str, float]] = {
     "riccati_n3_ratio": (">=", 10.0),
     "riccati_n7_ratio": (">=", 10.0),
-    "run_over_bare": ("<=", 3.0),
-    "recording_share": ("<=", 0.10),
-    "sweep_speedup": (">=", 1.7),
+    "motorcycle.loop_over_replay": ("<=", 2.5),
+    "motorcycle.run_over_replay": ("<=", 3.5),
+    "unicycle.loop_over_replay": ("<=", 2.5),
+    "unicycle.run_over_replay": ("<=", 3.5),
+    "sweep_compiled_over_reference": (">=", 2.5),
+    "sweep_jobs2_over_jobs1": (">=", 1.8),
     "peak_rss_mb": ("<=", 400.0),
+    "warm_start_s": ("<=", 1.0),
 }
+
+
+def _value(figures: dict[str, Any], key: str) -> float:
+    node: Any = figures
+    for part in key.split("."):
+        node = node[part]
+    return float(node)
 
 
 def _meets(value: float, rule: tuple[str, float]) -> bool:
@@ -208,66 +275,106 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
     import tempfile
     from pathlib import Path
 
-    from unimoto.harness.bench.loop import bench_memory, bench_run, bench_sweep
+    from unimoto.harness.bench.loop import (
+        bench_memory,
+        bench_sweep,
+        bench_vehicle,
+        bench_warm_start,
+    )
 
-    ric = bench_riccati(repeats=60 if quick else 300)
-    figures: dict[str, Any] = {"riccati": ric}
+    repeats = 60 if quick else 300
+    ric = bench_riccati_compiled(repeats=repeats)
+    figures: dict[str, Any] = {
+        "riccati_compiled": ric,
+        "riccati_python": bench_riccati(repeats=repeats),
+    }
     uni, moto = ric["unicycle n=3"], ric[next(k for k in ric if k.endswith("n=7"))]
-    figures["riccati_n3_ratio"] = uni["scipy_us"] / uni["fast_us"]
-    figures["riccati_n7_ratio"] = moto["scipy_us"] / moto["fast_us"]
+    figures["riccati_n3_ratio"] = uni["ratio"]
+    figures["riccati_n7_ratio"] = moto["ratio"]
+    figures.update(bench_warm_start())
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
-        figures.update(bench_run(out))
-        figures.update(bench_sweep(out, cells=4 if quick else 8))
+        figures["motorcycle"] = bench_vehicle("motorcycle", out)
+        figures["unicycle"] = bench_vehicle("unicycle", out)
+        figures.update(bench_sweep(out, cells=4 if quick else 16))
         figures.update(bench_memory(out))
     figures["machine"] = {
         "cpu": platform.processor() or platform.machine(),
         "cores": os.cpu_count(),
         "python": platform.python_version(),
+        "load_average": list(os.getloadavg()),
     }
-    figures["meets"] = {k: _meets(float(figures[k]), rule) for k, rule in TARGETS.items()}
+    figures["targets"] = {k: {"op": op, "bound": b} for k, (op, b) in TARGETS.items()}
+    figures["meets"] = {k: _meets(_value(figures, k), rule) for k, rule in TARGETS.items()}
     return figures
 
 
 def format_all(f: dict[str, Any]) -> str:
     """The benchmark table: each figure, its target, and whether it meets it."""
-    rows: list[tuple[str, str, str | None]] = [
-        ("Riccati fast vs scipy, n=3", f"{f['riccati_n3_ratio']:.1f}x", "riccati_n3_ratio"),
-        ("Riccati fast vs scipy, n=7", f"{f['riccati_n7_ratio']:.1f}x", "riccati_n7_ratio"),
+    rows: list[tuple[str, str, str | None]] = []
+    for name, r in f["riccati_compiled"].items():
+        rkey = "riccati_n3_ratio" if name.startswith("unicycle") else "riccati_n7_ratio"
+        rows.append(
+            (
+                f"Riccati {name}: compiled {r['compiled_us']:.1f} us vs bare scipy "
+                f"{r['scipy_bare_us']:.0f} us",
+                f"{r['ratio']:.1f}x",
+                rkey,
+            )
+        )
+    for vehicle in ("motorcycle", "unicycle"):
+        v = f[vehicle]
+        rows += [
+            (
+                f"{v['scenario']}: loop {v['loop_s']:.2f} s / replay {v['replay_s']:.3f} s",
+                f"{v['loop_over_replay']:.2f}x",
+                f"{vehicle}.loop_over_replay",
+            ),
+            (
+                f"  whole run {v['run_s']:.2f} s / replay",
+                f"{v['run_over_replay']:.2f}x",
+                f"{vehicle}.run_over_replay",
+            ),
+            (
+                f"  gravity off (contact-free) {v['gravity_off_s']:.3f} s: loop / it, run / it",
+                f"{v['loop_over_gravity_off']:.1f}x {v['run_over_gravity_off']:.1f}x",
+                None,
+            ),
+            (
+                f"  reference path: loop {v['loop_reference_s']:.2f} s, run "
+                f"{v['run_reference_s']:.2f} s, over replay",
+                f"{v['loop_reference_over_replay']:.1f}x {v['run_reference_over_replay']:.1f}x",
+                None,
+            ),
+        ]
+    rows += [
         (
-            f"30 s motorcycle run {f['run_fast_s']:.2f} s / bare MuJoCo {f['bare_mujoco_s']:.3f} s",
-            f"{f['run_over_bare']:.1f}x",
-            "run_over_bare",
+            f"sweep {f['sweep_cells']} cells jobs 2: reference {f['sweep_reference_j2_s']:.1f} s "
+            f"/ compiled {f['sweep_compiled_j2_s']:.1f} s",
+            f"{f['sweep_compiled_over_reference']:.2f}x",
+            "sweep_compiled_over_reference",
         ),
         (
-            f"  same run, solver scipy {f['run_scipy_s']:.2f} s",
-            f"{f['run_scipy_over_bare']:.1f}x",
-            None,
-        ),
-        (
-            f"recording share of the run ({f['recording_s']:.3f} s)",
-            f"{100 * f['recording_share']:.1f} %",
-            "recording_share",
-        ),
-        (
-            f"sweep, jobs 2 {f['sweep_jobs2_s']:.1f} s vs jobs 1 {f['sweep_jobs1_s']:.1f} s",
-            f"{f['sweep_speedup']:.2f}x",
-            "sweep_speedup",
+            f"  compiled jobs 1 {f['sweep_compiled_j1_s']:.1f} s / jobs 2",
+            f"{f['sweep_jobs2_over_jobs1']:.2f}x",
+            "sweep_jobs2_over_jobs1",
         ),
         ("peak RSS of a 60 s motorcycle run", f"{f['peak_rss_mb']:.0f} MB", "peak_rss_mb"),
+        ("start-up of the kernels, warm cache", f"{f['warm_start_s']:.2f} s", "warm_start_s"),
     ]
     w = max(len(r[0]) for r in rows) + 2
-    lines = [format_riccati(f["riccati"]), "", f"{'figure'.ljust(w)}{'measured':>10}  target"]
+    lines = [f"{'figure'.ljust(w)}{'measured':>13}  target"]
     for label, value, key in rows:
         if key is None:
-            lines.append(f"{label.ljust(w)}{value:>10}")
+            lines.append(f"{label.ljust(w)}{value:>13}")
             continue
         op, bound = TARGETS[key]
         ok = "meets" if f["meets"][key] else "MISSES"
-        target = f"{100 * bound:g} %" if key == "recording_share" else f"{bound:g}"
-        lines.append(f"{label.ljust(w)}{value:>10}  {op} {target}  {ok}")
+        lines.append(f"{label.ljust(w)}{value:>13}  {op} {bound:g}  {ok}")
     m = f["machine"]
-    lines.append(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}")
+    load = ", ".join(f"{x:.1f}" for x in m["load_average"])
+    lines.append(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, load {load}")
+    lines += ["", "Python Riccati path (context):", format_riccati(f["riccati_python"])]
     return "\n".join(lines)
 
 
