@@ -213,7 +213,8 @@ _DIAG = "diag__"
 
 
 def save_arrays(path: str | Path, arrays: RunArrays) -> None:
-    """Write the run's arrays to an .npz (float64 kept exactly); geoms are not stored."""
+    """Write the run's arrays to an uncompressed .npz (float64 kept exactly); geoms are not
+    stored."""
     data: dict[str, np.ndarray] = {
         k: getattr(arrays, k)
         for k in _ARRAY_FIELDS + _CHECK_SERIES + _CHECK_STATIC
@@ -224,8 +225,10 @@ def save_arrays(path: str | Path, arrays: RunArrays) -> None:
     data["body_names"] = np.array(arrays.body_names)
     data["angle_states"] = np.array(arrays.angle_states, dtype=np.intp)
     data.update({_DIAG + k: v for k, v in arrays.diagnostics.items()})
+    # Uncompressed: for the 30 s motorcycle lane change savez takes 5 ms and writes 6.8 MB,
+    # savez_compressed 0.55 s (a fifth of the run) for 3.8 MB.
     with open(path, "wb") as fh:
-        np.savez_compressed(fh, **data)  # type: ignore[arg-type]
+        np.savez(fh, **data)  # type: ignore[arg-type]
 
 
 def load_arrays(path: str | Path) -> RunArrays:
