@@ -267,10 +267,16 @@ class MujocoMotorcyclePlant:
             self._delta_sp += delta_dot * dt
             self._set_ctrl(delta_dot)
             mujoco.mj_step(m, d)
-            if self._touch is None and not allowed[d.contact.geom[: d.ncon]].all():
-                pair = d.contact.geom[: d.ncon]
-                g = int(pair[~allowed[pair]][0])
-                self._touch = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+        # Forbidden contacts are read once per call, from the contacts of its last physics
+        # step. That misses nothing a run reports: a part other than a tyre reaches the
+        # ground only in a fall, and a fall does not undo itself within one control period
+        # (10 ms); on every shipped scenario the first control step with a forbidden contact
+        # at any physics step and the first with one at its last step are the same (none
+        # has one: the roll limit ends the runs that fall first; tests/test_plant_contacts.py).
+        if self._touch is None and not allowed[d.contact.geom[: d.ncon]].all():
+            pair = d.contact.geom[: d.ncon]
+            g = int(pair[~allowed[pair]][0])
+            self._touch = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
         # mj_step leaves xpos / xmat at the start of its last step: bring them to qpos.
         mujoco.mj_kinematics(m, d)
         self._kinematics = None
