@@ -10,6 +10,7 @@ import scipy
 
 from unimoto.harness.output.provenance import (
     ENVIRONMENT_FIELDS,
+    checkout,
     differing_fields,
     fingerprint,
     scenario_hash,
@@ -28,13 +29,19 @@ def test_fingerprint_names_versions_and_the_scenario() -> None:
     assert len(str(fp["scenario_sha256"])) == 64
 
 
-def test_git_commit_is_the_checkout_head() -> None:
-    head = subprocess.run(
+def _head() -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True
     )
+
+
+def test_git_commit_is_the_checkout_head() -> None:
+    before = _head()
+    checkout.cache_clear()  # read once per process; others may commit while tests run
     fp = fingerprint()
-    if head.returncode == 0:
-        assert fp["git_commit"] == head.stdout.strip()
+    after = _head()
+    if before.returncode == 0:
+        assert fp["git_commit"] in {before.stdout.strip(), after.stdout.strip()}
         assert isinstance(fp["git_dirty"], bool)
     else:
         assert fp["git_commit"] is None
