@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from unimoto.harness.batch.suite import compare, updated_baseline
 
 BASE = {
@@ -77,3 +79,83 @@ def test_ceiling_fails_a_figure_the_baseline_would_pass_and_survives_update() ->
     ]
     new = updated_baseline({"c": {"status": "ok", "rmse": {"x": 1e-3}}}, base)
     assert new["scenarios"]["c"]["ceiling"] == {"x": 4.8e-3}
+
+
+# --- the baseline cannot record a failure as a pass ---------------------------------
+
+GOOD = """\
+vehicle: unicycle
+duration: 0.5
+plant: {kind: model, timestep: 0.001}
+controller: {kind: hinf, rate_hz: 100}
+"""
+
+
+def test_an_error_entry_or_an_error_run_is_a_regression() -> None:
+    base = {"scenarios": {"e": {"status": "error"}, "a": {"status": "ok", "rmse": {"x": 1e-3}}}}
+    found = compare({"e": {"status": "error"}, "a": {"status": "error"}}, base)
+    assert [(f.scenario, f.kind) for f in found] == [("a", "error"), ("e", "error")]
+    assert "the run has status error" in found[0].line()
+    # A baseline entry that recorded an error is one even when the run now works.
+    assert [f.kind for f in compare({"e": run(1e-3)}, base)] == ["error"]
+    assert "the baseline entry has status error" in compare({"e": run(1e-3)}, base)[0].line()
+
+
+def _suite(argv: list[str], capsys: object) -> tuple[int, str]:
+    from unimoto.harness.cli import main
+
+    try:
+        rc = main(argv)
+    except SystemExit as exc:
+        rc = int(exc.code or 0)
+    err = capsys.readouterr().err  # type: ignore[attr-defined]
+    return rc, err
+
+
+def test_update_with_a_broken_scenario_leaves_the_baseline_byte_identical(
+    tmp_path: Path, capsys: object
+) -> None:
+    folder = tmp_path / "scenarios"
+    folder.mkdir()
+    (folder / "a.yaml").write_text(GOOD)
+    (folder / "b.yaml").write_text(GOOD.replace("duration: 0.5", "duration: 0.3"))
+    baseline = tmp_path / "baseline.json"
+    out = str(tmp_path / "out")
+    rc, err = _suite(
+        ["suite", str(folder), "--baseline", str(baseline), "--update", "--out", out], capsys
+    )
+    assert rc == 0, err
+    before = baseline.read_bytes()
+    for broken, needle in (
+        ("vehicle: unicycle\nduration: [\n", "not valid YAML"),  # does not load
+        (
+            GOOD.replace(
+                "duration: 0.5",
+                "duration: 0.5\nname: c\nreference: {path: waypoints, waypoints: [[0, 0], [0, 0]]}",
+            ),
+            "repeats waypoints",
+        ),  # does not build
+    ):
+        (folder / "c.yaml").write_text(broken)
+        rc, err = _suite(
+            ["suite", str(folder), "--baseline", str(baseline), "--update", "--out", out], capsys
+        )
+        assert rc == 2, err
+        assert len(err.strip().splitlines()) == 1 and "not updated" in err and needle in err, err
+        assert baseline.read_bytes() == before
+        # Without --update the broken scenario is a regression: exit 1.
+        rc, err = _suite(["suite", str(folder), "--baseline", str(baseline), "--out", out], capsys)
+        assert rc == 1, err
+
+
+def test_two_scenarios_with_one_run_name_are_an_error(tmp_path: Path, capsys: object) -> None:
+    for sub in ("one", "two"):
+        (tmp_path / sub).mkdir()
+        (tmp_path / sub / "same.yaml").write_text(GOOD)
+    (tmp_path / "one" / "other.yaml").write_text(GOOD + "name: same2\n")
+    (tmp_path / "two" / "renamed.yaml").write_text(GOOD + "name: same2\n")
+    for pair in (("one/same.yaml", "two/same.yaml"), ("one/other.yaml", "two/renamed.yaml")):
+        argv = ["suite", *(str(tmp_path / p) for p in pair), "--out", str(tmp_path / "out")]
+        rc, err = _suite([*argv, "--baseline", str(tmp_path / "b.json"), "--update"], capsys)
+        assert rc == 2 and "is also that of" in err, err
+        assert not (tmp_path / "b.json").exists() and not (tmp_path / "out").exists()
