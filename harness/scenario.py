@@ -47,8 +47,8 @@ MAX_NODES = 100_000
 # Characters of a run name: NAME.json and its temporary name fit a 255-byte file name.
 MAX_NAME = 200
 # Physics steps per control step: a signal is handled between control steps, so this
-# bounds how long a run takes to stop (1000 steps: about 0.15 s for the motorcycle model's
-# RK4, the slowest plant; 0.01 s for MuJoCo).
+# bounds how long a run takes to stop (1000 steps: 0.05 to 0.15 s for the motorcycle
+# model's RK4, the slowest plant, on an idle or a busy machine; about 0.01 s for MuJoCo).
 MAX_PHYSICS_STEPS_PER_CONTROL = 1000
 # Relative slack of the whole-number checks of time (float rounding of 0.01 / 0.001).
 _EXACT = 1e-9
