@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from unimoto.estimators.compiled.inputs import FilterInputs
 from unimoto.estimators.compiled.propagation import propagate, selection, transition, wrap_states
-from unimoto.estimators.ekf import EKF, check_idx, meas_noise, process_noise
+from unimoto.estimators.ekf import EKF
 from unimoto.models.base import FloatArray
 from unimoto.models.belief import Belief
 from unimoto.models.compiled import vehicles
@@ -71,10 +72,11 @@ class CompiledEKF(EKF):
         if enc is None:
             raise ValueError(f"no compiled kernels for the model {self.model.name}")
         self._code, self._prm = enc
+        self._inputs = FilterInputs(self.process_var, self.meas_std, self.model.state_names)
 
     def predict(self, u: FloatArray, dt: float) -> Belief:
         kf = self._kf
-        Q = process_noise(self.process_var, self.model.n, dt)
+        Q = self._inputs.Q(float(dt))
         kf.x, kf.P = predict(
             self._code,
             self._prm,
@@ -89,17 +91,16 @@ class CompiledEKF(EKF):
         return self.belief
 
     def update(self, z: FloatArray, idx: FloatArray) -> Belief:
-        i, zz = check_idx(idx, z, self.model.n)
+        i, zz, R = self._inputs.measured(z, idx)
         if i.size == 0:
             return self.belief
-        R = meas_noise(self.meas_std, i, self.model.state_names)
         kf = self._kf
         kf.x, kf.P = update(
             self._mask,
             np.ascontiguousarray(kf.x, dtype=np.float64),
             np.ascontiguousarray(kf.P, dtype=np.float64),
             np.ascontiguousarray(zz),
-            i.astype(np.int64),
+            i,
             R,
         )
         return self.belief

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from unimoto.estimators.compiled.inputs import FilterInputs
 from unimoto.estimators.compiled.propagation import propagate, selection, transition, wrap_states
-from unimoto.estimators.ekf import check_idx, meas_noise, process_noise
 from unimoto.estimators.hinf_kf import HInfinityKF
 from unimoto.models.base import FloatArray
 from unimoto.models.belief import Belief
@@ -88,9 +88,10 @@ class CompiledHInfinityKF(HInfinityKF):
         if enc is None:
             raise ValueError(f"no compiled kernels for the model {self.model.name}")
         self._code, self._prm = enc
+        self._inputs = FilterInputs(self.process_var, self.meas_std, self.model.state_names)
 
     def predict(self, u: FloatArray, dt: float) -> Belief:
-        Q = process_noise(self.process_var, self.model.n, dt)
+        Q = self._inputs.Q(float(dt))
         self._x, self._P = predict(
             self._code,
             self._prm,
@@ -105,13 +106,12 @@ class CompiledHInfinityKF(HInfinityKF):
         return self.belief
 
     def update(self, z: FloatArray, idx: FloatArray) -> Belief:
-        i, zz = check_idx(idx, z, self.model.n)
+        i, zz, R = self._inputs.measured(z, idx)
         if i.size == 0:
             return self.belief
-        R = meas_noise(self.meas_std, i, self.model.state_names)
         try:
             ok, x, P = update(
-                self._mask, self._x, self._P, np.ascontiguousarray(zz), i.astype(np.int64), R,
+                self._mask, self._x, self._P, np.ascontiguousarray(zz), i, R,
                 self.theta, self.W,
             )  # fmt: skip
         except np.linalg.LinAlgError:
