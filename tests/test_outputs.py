@@ -235,26 +235,28 @@ def test_a_run_removes_only_its_own_stale_temporary_files(tmp_path: Path) -> Non
 # --- a signal stops a run within a fraction of a second -----------------------------
 
 
-def test_sigterm_stops_the_slowest_control_step_quickly(tmp_path: Path) -> None:
-    """1 Hz on the 1 ms model plant: 1000 RK4 steps per control step, the most allowed
-    (no feedback: at 1 Hz the H-infinity loop would leave the path)."""
-    path = scenario_file(tmp_path, duration="3600.0", rate="1", ctrl="none")
-    out = tmp_path / "out"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "unimoto", "run", str(path), "--out", str(out)],
-        env={**os.environ, "CI": "true"},
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    time.sleep(8.0)
+@pytest.mark.parametrize("plant", ["model", "mujoco"])
+def test_a_stop_ends_the_slowest_control_step_quickly(tmp_path: Path, plant: str) -> None:
+    """1 Hz at 1 ms: 1000 physics steps per control step, the most allowed (no feedback:
+    at 1 Hz the H-infinity loop would leave the path, and a motorcycle falls). The flag is
+    what the SIGINT/SIGTERM handler sets (test_cli.py sends the signal itself); it is set
+    once the loop is under way, and the loop must return within half a second."""
+    import threading
+
+    from unimoto.harness.loop import LoopResult, StopFlag
+
+    scn = load(scenario_file(tmp_path, duration="3600.0", rate="1", ctrl="none", plant=plant))
+    setup = build(scn)
+    stop = StopFlag()
+    done: list[LoopResult] = []
+    worker = threading.Thread(target=lambda: done.append(simulate(scn, setup, stop=stop)))
+    worker.start()
+    deadline = time.monotonic() + 120
+    while setup.plant.time < 2.0 and worker.is_alive() and time.monotonic() < deadline:
+        time.sleep(0.001)
     t0 = time.monotonic()
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
+    stop.signum = signal.SIGTERM
+    worker.join(timeout=60)
     stopped = time.monotonic() - t0
-    assert proc.returncode == 128 + signal.SIGTERM, err
-    m = json.loads((out / "victim.json").read_text())
-    assert m["status"] == "interrupted"
-    # The loop's stop plus writing three small files and leaving the interpreter.
-    assert stopped < 3.0, stopped
-    assert rrd_verify(out / "victim.rrd").returncode == 0
+    assert done and done[0].status == "interrupted", done and done[0].message
+    assert stopped < 0.5, stopped
