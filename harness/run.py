@@ -48,7 +48,7 @@ from unimoto.models.errors import EstimatorError, ScenarioError
 class Outcome:
     """What one run gives back (`unimoto.run` returns it).
 
-    metrics: the metrics JSON's content (DESIGN.md section 2.3): status, message, rmse,
+    metrics: the metrics JSON's content (docs/metrics.md): status, message, rmse,
       late_rmse, ...; figures that are not finite are None.
     json_path, rrd_path, npz_path: the three files written, or None when the run wrote
       nothing (out_dir None).
@@ -151,25 +151,33 @@ def run(
         loop = simulate(scenario, setup, stop=stop, progress=progress)
     finally:
         np.seterr(**old_err)
-    arrays = loop.arrays
-    m = metrics_mod.tracking_metrics(setup.model, arrays, duration=scenario.duration)
-    scenario_yaml = to_yaml(scenario)
     ctrl = setup.controller
     assessed = assess(
-        arrays, u_min=getattr(ctrl, "u_min", None), u_max=getattr(ctrl, "u_max", None)
+        loop.arrays, u_min=getattr(ctrl, "u_min", None), u_max=getattr(ctrl, "u_max", None)
     )
-    warnings: list[str] = []
-    obs = loop.observability
-    if obs and obs["unobservable"]:
-        names = ", ".join(obs["unobservable"])
-        chans = ", ".join(scenario.estimator.measure)
-        warnings.append(
-            f"unobservable with measured channels [{chans}]: {names} "
-            "(the observability matrix of the linearized model is rank deficient)"
-        )
+    scenario_yaml = to_yaml(scenario)
+    metrics = _metrics(scenario, setup, loop, assessed.entries, paths, scenario_yaml, wall0)
+    if paths is None:
+        metrics["wall_time_s"] = time.perf_counter() - wall0
+        metrics["timing"] = {"loop_s": loop.loop_wall_s, **loop.stage_s}
+        return Outcome(metrics_mod.clean(metrics), None, None, None, loop.arrays)
+    return _write(paths, loop, metrics, assessed.series, scenario_yaml, wall0)
+
+
+def _metrics(
+    scenario: Scenario,
+    setup: Setup,
+    loop: LoopResult,
+    assessed: dict[str, Any],
+    paths: tuple[Path, Path, Path] | None,
+    scenario_yaml: str,
+    wall0: float,
+) -> dict[str, Any]:
+    """The metrics of a finished loop (docs/metrics.md), in the JSON's order."""
+    arrays = loop.arrays
     plugins = _plugin_records(setup, arrays)
-    metrics: dict[str, Any] = {
-        "scenario": name,
+    return {
+        "scenario": scenario.name or "run",
         "vehicle": scenario.vehicle,
         "plant": scenario.plant.kind,
         "controller": "plugin" if "controller" in plugins else scenario.controller.kind,
@@ -185,22 +193,43 @@ def run(
         "sim_time_s": float(arrays.t[-1]) if len(arrays.t) else 0.0,
         # Until the recording: the copy in the .rrd has this; the JSON the whole run's.
         "wall_time_s": time.perf_counter() - wall0,
-        **m,
+        **metrics_mod.tracking_metrics(setup.model, arrays, duration=scenario.duration),
         "riccati": metrics_mod.riccati_metrics(arrays),
-        **assessed.entries,
+        **assessed,
         **_outcome_extras(loop),
-        "warnings": warnings,
+        "warnings": _warnings(scenario, loop),
         # The files' paths; a run that writes nothing (out_dir None) has no such keys.
         **({"recording": str(paths[1]), "arrays": str(paths[2])} if paths else {}),
         "provenance": fingerprint(scenario_yaml),
     }
-    if paths is None:
-        metrics["wall_time_s"] = time.perf_counter() - wall0
-        metrics["timing"] = {"loop_s": loop.loop_wall_s, **loop.stage_s}
-        return Outcome(metrics_mod.clean(metrics), None, None, None, arrays)
+
+
+def _warnings(scenario: Scenario, loop: LoopResult) -> list[str]:
+    """What a reader must know about the configuration (states the sensors cannot see)."""
+    obs = loop.observability
+    if not (obs and obs["unobservable"]):
+        return []
+    names = ", ".join(obs["unobservable"])
+    chans = ", ".join(scenario.estimator.measure)
+    return [
+        f"unobservable with measured channels [{chans}]: {names} "
+        "(the observability matrix of the linearized model is rank deficient)"
+    ]
+
+
+def _write(
+    paths: tuple[Path, Path, Path],
+    loop: LoopResult,
+    metrics: dict[str, Any],
+    series: dict[str, FloatArray],
+    scenario_yaml: str,
+    wall0: float,
+) -> Outcome:
+    """Write the .rrd, the .npz and, last, the .json of a run (atomically, each)."""
     from unimoto.harness.output.recording import write_recording
 
     json_path, rrd_path, npz_path = paths
+    arrays = loop.arrays
     # Until the new .json, no .json: a reader never pairs an old one with new files.
     json_path.unlink(missing_ok=True)
     rec_s = write_recording(
@@ -208,7 +237,7 @@ def run(
         arrays,
         scenario_yaml=scenario_yaml,
         metrics=metrics_mod.clean(metrics),
-        series=assessed.series,
+        series=series,
     )
     write_atomic(npz_path, lambda tmp: save_arrays(tmp, arrays))
     metrics["wall_time_s"] = time.perf_counter() - wall0
