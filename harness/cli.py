@@ -1,4 +1,4 @@
-"""The `unimoto` command line (DESIGN.md section 2.1).
+"""The `unimoto` command line: run, list, suite, sweep, compare, inspect, plot, bench.
 
 Exit codes: 0 status ok; 1 the run ran but its status is not ok (or the suite
 found a regression); 2 bad input (one line on stderr naming the file and the
@@ -315,6 +315,9 @@ def main(argv: list[str] | None = None) -> int:
     except UnimotoError as exc:
         print(f"unimoto: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:  # Ctrl-C outside a run's own handler (start-up, a suite's pool)
+        print("unimoto: interrupted (files already written are whole)", file=sys.stderr)
+        return 128 + 2
     except BrokenPipeError:  # the reader went away (`unimoto run ... | head`): outputs are written
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
