@@ -113,7 +113,7 @@ def check_out_dir(path: Path, *, flag: str = "--out") -> None:
     ancestor is a writable folder (the writer creates it). Writability is tried by
     creating and removing a temporary file there, so a read-only file system is found
     too; a file system with less than MIN_FREE_BYTES free is refused. Nothing is left
-    behind.
+    behind (a probe left by a check that was killed is removed by the next one).
     """
     path = Path(path)
     probe_dir = path
@@ -128,6 +128,7 @@ def check_out_dir(path: Path, *, flag: str = "--out") -> None:
         what = "is a file" if probe_dir == path else f"cannot be created: {probe_dir} is a file"
         raise ScenarioError(f"{flag} {path}: {what}, not a folder")
     try:
+        remove_stale_parts(probe_dir / "probe")  # the probes of checks killed mid-way
         tmp = temp_path(probe_dir / "probe")
         tmp.unlink()
     except OSError as exc:
