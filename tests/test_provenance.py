@@ -29,22 +29,33 @@ def test_fingerprint_names_versions_and_the_scenario() -> None:
     assert len(str(fp["scenario_sha256"])) == 64
 
 
-def _head() -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True
-    )
+def _toplevel_head(root: Path) -> str | None:
+    """HEAD of the checkout whose top level is `root`, else None."""
+
+    def git(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True)
+
+    top = git("rev-parse", "--show-toplevel")
+    if top.returncode != 0 or Path(top.stdout.strip()).resolve() != root.resolve():
+        return None
+    return git("rev-parse", "HEAD").stdout.strip()
 
 
-def test_git_commit_is_the_checkout_head() -> None:
-    before = _head()
+def test_git_commit_is_the_checkout_head_of_the_imported_package() -> None:
+    import unimoto
+
+    # api/__init__.py of a checkout (through an editable install's link), or
+    # site-packages/unimoto/__init__.py of a wheel, whose folder is no checkout's top level.
+    root = Path(unimoto.__file__).resolve().parents[1]
+    before = _toplevel_head(root)
     checkout.cache_clear()  # read once per process; others may commit while tests run
     fp = fingerprint()
-    after = _head()
-    if before.returncode == 0:
-        assert fp["git_commit"] in {before.stdout.strip(), after.stdout.strip()}
-        assert isinstance(fp["git_dirty"], bool)
+    after = _toplevel_head(root)
+    if before is None:
+        assert fp["git_commit"] is None and fp["git_dirty"] is None
     else:
-        assert fp["git_commit"] is None
+        assert fp["git_commit"] in {before, after}
+        assert isinstance(fp["git_dirty"], bool)
 
 
 def test_differing_fields_name_what_changed_and_ignore_the_code() -> None:

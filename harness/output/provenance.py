@@ -139,6 +139,11 @@ def _git(root: Path) -> tuple[str | None, bool | None]:
             return None
         return out.stdout
 
+    # Only the package's own checkout: an install inside some other repository (a virtual
+    # environment in a user's project) is not one.
+    top = git("rev-parse", "--show-toplevel")
+    if top is None or Path(top.strip()).resolve() != root.resolve():
+        return None, None
     commit = git("rev-parse", "HEAD")
     if commit is None:
         return None, None
