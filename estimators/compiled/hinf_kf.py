@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from unimoto.estimators.compiled.inputs import FilterInputs
+from unimoto.estimators.compiled.inputs import kernel_inputs
 from unimoto.estimators.compiled.propagation import propagate, selection, transition, wrap_states
 from unimoto.estimators.hinf_kf import HInfinityKF
 from unimoto.models.base import FloatArray
@@ -84,11 +84,9 @@ class CompiledHInfinityKF(HInfinityKF):
 
     def _prepare(self) -> None:
         """The model's kernel code and parameters (after the Python filter's set-up)."""
-        enc = vehicles.encode(self.model)
-        if enc is None:
-            raise ValueError(f"no compiled kernels for the model {self.model.name}")
-        self._code, self._prm = enc
-        self._inputs = FilterInputs(self.process_var, self.meas_std, self.model.state_names)
+        self._code, self._prm, self._inputs = kernel_inputs(
+            self.model, self.process_var, self.meas_std
+        )
 
     def predict(self, u: FloatArray, dt: float) -> Belief:
         Q = self._inputs.Q(float(dt))

@@ -13,7 +13,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from unimoto.estimators.ekf import check_idx, meas_noise, process_noise
-from unimoto.models.base import FloatArray
+from unimoto.models.base import FloatArray, Model
+from unimoto.models.compiled import vehicles
 
 
 class FilterInputs:
@@ -45,3 +46,15 @@ class FilterInputs:
             R = meas_noise(self._std, i, self._names) if i.size else np.zeros((0, 0))
             hit = self._R[key] = (i.astype(np.int64), R)
         return hit[0], zz, hit[1]
+
+
+def kernel_inputs(
+    model: Model, process_var: FloatArray, meas_std: FloatArray
+) -> tuple[int, FloatArray, FilterInputs]:
+    """What a compiled filter of `model` needs: the model's kernel code and parameters
+    (`vehicles.encode`) and its FilterInputs. ValueError for a model without kernels."""
+    enc = vehicles.encode(model)
+    if enc is None:
+        raise ValueError(f"no compiled kernels for the model {model.name}")
+    code, prm = enc
+    return code, prm, FilterInputs(process_var, meas_std, model.state_names)
