@@ -74,7 +74,9 @@ def test_wheel_runs_a_shipped_scenario_from_a_folder_that_shadows_generic_names(
     (work / "harness").mkdir(parents=True)
     (work / "harness" / "__init__.py").write_text("raise ImportError('the user harness')\n")
     (work / "models.py").write_text("raise ImportError('the user models')\n")
-    env = {**os.environ, "CI": "true", "MPLBACKEND": "Agg"}
+    # The reference path: a fresh install's kernels would compile from scratch (numba keys
+    # its cache on the source path), which this test is not about.
+    env = {**os.environ, "CI": "true", "MPLBACKEND": "Agg", "UNIMOTO_COMPILED": "0"}
     env.pop("PYTHONPATH", None)
 
     def unimoto(*args: str) -> subprocess.CompletedProcess[str]:
