@@ -7,7 +7,7 @@ controllers/riccati.py), and
     u = u_ref(t) - (1/r) B'P e,   e = x - x_ref (angles wrapped)       (7.27 + feedforward)
 
 or, with feedforward=False, the seed's literal law u = -(1/r) B'P e (7.27 / 7.103),
-which leaves a steady error on a moving reference (DESIGN.md 3.2). The same
+which leaves a steady error on a moving reference (docs/mathematics.md). The same
 object serves any `Model` (unicycle n = 3, motorcycle n = 7, L = I_n as in the
 seed). rho = inf is LQR (`LqrController`).
 """

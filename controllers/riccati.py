@@ -1,6 +1,6 @@
 """The H-infinity algebraic Riccati equation of the nonlinear H-infinity controller.
 
-We solve eq. 7.102 (DESIGN.md 3.1), the form for which the Lyapunov argument
+We solve eq. 7.102 (docs/mathematics.md), the form for which the Lyapunov argument
 (eqs. 7.104-7.111) closes with u = -(1/r) B'P e:
 
     A'P + PA + Q - P S P = 0,   S = (2/r) B B' - (1/rho^2) L L'          (7.102)
@@ -24,7 +24,7 @@ Solvers (`method`):
 
 Every result is checked (symmetric, small residual, A - S P Hurwitz, positive definite)
 and refused with `RiccatiInfeasible` otherwise: scipy returns wrong solutions without
-raising for some rho below the feasibility bound (DESIGN.md 3.3). The stabilizing
+raising for some rho below the feasibility bound (docs/mathematics.md). The stabilizing
 solution of an ARE is unique, so a P that passes the checks is it, whichever way it was
 found. A refusal names the check that failed (`RiccatiInfeasible.check`, a
 `RiccatiCheck`) and the quantity and threshold it compared; the fallbacks below read
@@ -153,7 +153,7 @@ def lyapunov(M: FloatArray, C: FloatArray) -> FloatArray:
     n <= 4: the Kronecker form, one (n^2 x n^2) LU. Row-major vec:
     (M'X + XM)_ij = sum_k M_ki X_kj + sum_l X_il M_lj, so K[(i, j), (k, l)] = M_ki d_jl + d_ik M_lj.
     n > 4: Bartels-Stewart, M = U T U' (real Schur), T'Y + YT = U'CU (LAPACK dtrsyl), X = U Y U'.
-    Which is faster at which n was measured (DESIGN.md 3.4 sizes: n = 3 and 7).
+    Which is faster at which n was measured (the model sizes: n = 3 and 7).
     """
     n = M.shape[0]
     if n <= 4:
@@ -315,7 +315,7 @@ def _schur(
 def _scipy(
     A: FloatArray, B: FloatArray, Q: FloatArray, r: float, rho: float, L: FloatArray | None
 ) -> FloatArray:
-    """scipy's CARE with B_aug = [B L], R = diag(r/2 I_m, -rho^2 I_q) (DESIGN.md 3.3)."""
+    """scipy's CARE with B_aug = [B L], R = diag(r/2 I_m, -rho^2 I_q) (docs/mathematics.md)."""
     m = B.shape[1]
     if rho != math.inf:
         Lm = np.eye(A.shape[0]) if L is None else L

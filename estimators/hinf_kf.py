@@ -11,7 +11,7 @@ Time update (7.116):
 P^- D = [P^-^-1 - theta W + C' R^-1 C]^-1 is kept as the posterior covariance P, so the
 time update reads P^-(k+1) = A P A' + Q. theta = 0 gives the standard Kalman filter.
 theta > 0 needs P^-^-1 - theta W + C' R^-1 C positive definite; otherwise the filter
-refuses with EstimatorError. filterpy's HInfinityFilter is not used (see DESIGN.md 3.8).
+refuses with EstimatorError. filterpy's HInfinityFilter is not used (see docs/mathematics.md).
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ For x_dot = A x, y = C x the observable subspace is the row space of
 O = [C; C A; ...; C A^(n-1)]. A state is unobservable when its unit vector e_i is not in
 that row space (no linear combination of the outputs and their derivatives recovers it).
 The test is the same for the continuous A and the discrete I + dt A (same Krylov space).
-DESIGN.md 3.6: the motorcycle with only (x, y) measured cannot see phi and phi_dot.
+docs/mathematics.md: the motorcycle with only (x, y) measured cannot see phi and phi_dot.
 """
 
 from __future__ import annotations

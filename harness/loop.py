@@ -1,7 +1,7 @@
 """The loop: plant -> sensors -> estimator -> controller -> plant, at the control rate.
 
 `simulate` runs one built scenario and returns a frozen `LoopResult`. Each control step
-is the same handful of stages (DESIGN.md section 1):
+is the same handful of stages (README.md, Layout):
 
     sample    record the true state, the reference and the plant's poses at t_k
     check     end the run if the plant failed, the vehicle left the path or a signal came

@@ -1,6 +1,6 @@
 """Riderless motorcycle: the 7-state joint kinematic-dynamic model of Sect. 7.4.2.
 
-The equations are the seed's eqs. 7.66-7.73 in the corrected form of DESIGN.md section 3.5
+The equations are the seed's eqs. 7.66-7.73 in the corrected form of docs/mathematics.md
 (the seed's 7.69 has cos(psi) for cos(phi) and h psi_ddot for b psi_ddot, 7.71 an extra
 cos(x4) inside the bracket, 7.73 drops 1/h in row 5 of G). The Jacobians (the seed's
 7.74-7.78) are re-derived here and tested against finite differences.
@@ -87,7 +87,7 @@ def input_gain(x: FloatArray, p: MotorcycleParams) -> FloatArray:
 
 
 def f(x: FloatArray, u: FloatArray, p: MotorcycleParams) -> FloatArray:
-    """x_dot = f(x) + G(x) u (eqs. 7.71-7.72, corrected as in DESIGN.md 3.5). Shapes (7,), (2,)."""
+    """x_dot = f(x) + G(x) u (eqs. 7.71-7.72, corrected: docs/mathematics.md). Shapes (7,), (2,)."""
     x = np.asarray(x, dtype=np.float64)
     u = np.asarray(u, dtype=np.float64)
     return np.asarray(drift(x, p) + input_gain(x, p) @ u)
@@ -186,7 +186,7 @@ def _lean_steer_jacobians(
 
 
 def lean_residual(phi: float, sigma: float, v: float, p: MotorcycleParams) -> float:
-    """g sin(phi) + cos(phi) (1 + kappa + h sigma sin(phi)) sigma v^2 (DESIGN.md 3.7) [m/s^2].
+    """g sin(phi) + cos(phi) (1 + kappa + h sigma sin(phi)) sigma v^2 (docs/mathematics.md) [m/s^2].
 
     sigma is the path curvature; lean_steer changes only which delta gives it.
     """

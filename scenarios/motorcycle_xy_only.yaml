@@ -1,5 +1,5 @@
 # The seed's Sect. 7.4.7 sensor set: only the rear contact's (x, y) from GPS. In the model
-# x, y, psi, v, delta never depend on phi or phi_dot (DESIGN.md 3.6), so roll and roll rate
+# x, y, psi, v, delta never depend on phi or phi_dot (docs/mathematics.md, Observability), so roll and roll rate
 # are unobservable and roll is the unstable mode: the metrics' warnings name phi and
 # phi_dot, and the run is expected to end early (the bike falls or the filter's open-loop
 # roll estimate diverges): the documented impossibility. Otherwise as motorcycle_lane_change.

@@ -271,8 +271,8 @@ def test_angle_aware_mean_across_pi() -> None:
 
 
 # ---------------------------------------------------------------- a 7-state motorcycle-like model
-# DESIGN.md 3.5's corrected roll equation, written here so the generic filters are tested on
-# n = 7 independently of models/motorcycle.py. Jacobians by central differences.
+# the corrected roll equation (docs/mathematics.md), written here so that the generic filters
+# are tested on n = 7 independently of models/motorcycle.py. Jacobians by central differences.
 
 _P, _B, _H, _G = 1.4, 0.6, 0.55, 9.81
 
@@ -360,7 +360,7 @@ def test_generic_filters_on_seven_states(kind: str) -> None:
 
 
 def test_roll_is_lost_without_a_gyro() -> None:
-    """(x, y) only (DESIGN.md 3.6): roll variance explodes and the roll estimate goes wrong."""
+    """(x, y) only: roll is unobservable; its variance explodes and its estimate goes wrong."""
     xs, us, zs = moto_log()
     std = np.array([0.05, 0.05, 0.05, 0.05, 0.01, 0.1, 0.05])
     q = np.array([1e-4, 1e-4, 1e-4, 1e-4, 1e-3, 1e-4, 1e-4])

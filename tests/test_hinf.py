@@ -104,7 +104,7 @@ def test_feedforward_tracks_the_circle():
 
 
 def test_literal_law_leaves_a_steady_error():
-    """DESIGN 3.2: u = -(1/r) B'P e alone keeps about 0.14 m of error on the circle."""
+    """docs/mathematics.md: u = -(1/r) B'P e alone keeps about 0.14 m of error on the circle."""
     t, e, _u, _ = circle_run(unicycle_hinf(feedforward=False))
     err = late_position_error(t, e)
     assert err.mean() > 0.05

@@ -107,7 +107,7 @@ def test_literal_law_leaves_a_steady_error(tmp_path: Path) -> None:
         scenario=load(path, ["controller.feedforward=false", "name=noff"]), out_dir=tmp_path
     ).metrics["late_rmse"]
     assert with_ff["x"] < 1e-6 and with_ff["y"] < 1e-6
-    assert np.hypot(without["x"], without["y"]) > 0.05  # DESIGN 3.2: about 0.14 m
+    assert np.hypot(without["x"], without["y"]) > 0.05  # docs/mathematics.md: about 0.14 m
 
 
 def test_suite_passes_then_catches_a_20_percent_regression(tmp_path: Path) -> None:

@@ -59,7 +59,7 @@ def test_jacobians_match_central_differences(params: MotorcycleParams) -> None:
 
 
 def test_rows_match_the_hand_expanded_seed() -> None:
-    """Rows 1-4, 6, 7 of eq. 7.71 as printed; row 5 as corrected in DESIGN.md 3.5."""
+    """Rows 1-4, 6, 7 of eq. 7.71 as printed; row 5 as corrected in docs/mathematics.md."""
     for x, u in _random_points(20, seed=11):
         xd = f(x, u, P)
         x3, x4, x5, x6, x7 = x[2], x[3], x[4], x[5], x[6]

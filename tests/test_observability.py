@@ -1,4 +1,4 @@
-"""Which states a linearized model's measurements cannot see (DESIGN.md 3.6)."""
+"""Which states a linearized model's measurements cannot see (docs/mathematics.md)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def unicycle_A(v: float, theta: float) -> np.ndarray:
 
 
 def moto_like_A(v: float = 5.0, p: float = 1.4, h: float = 0.55, g: float = 9.81) -> np.ndarray:
-    """Corrected 7-state model (DESIGN.md 3.5) linearized upright and straight, u = 0."""
+    """Corrected 7-state model (docs/mathematics.md) linearized upright and straight, u = 0."""
     A = np.zeros((7, 7))
     A[0, 5] = 1.0  # x_dot = v cos psi
     A[1, 2] = v  # y_dot = v sin psi

@@ -30,7 +30,7 @@ def _wrap(a):
 
 @pytest.mark.parametrize("path", UNICYCLE_PATHS)
 def test_feedforward_reproduces_the_reference(path: str) -> None:
-    """RK4 at 1 ms on eq. 7.1 with u_ref(t) from x_ref(0) stays on x_ref (DESIGN.md 3.2)."""
+    """RK4 at 1 ms on eq. 7.1 with u_ref(t) from x_ref(0) stays on x_ref (docs/mathematics.md)."""
     ref = _ref(path)
     h, T = 1e-3, _horizon(ref)
     n = int(round(T / h))

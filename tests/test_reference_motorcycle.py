@@ -1,5 +1,5 @@
 """Motorcycle reference paths: the reference is a trajectory of the corrected model
-(DESIGN.md 3.5), the lean balances the roll equation (3.7), delta = atan(p sigma)."""
+(docs/mathematics.md), the lean balances the roll equation (3.7), delta = atan(p sigma)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ WAYPOINTS = [[0.0, 0.0], [20.0, 0.0], [40.0, 5.0], [60.0, 0.0], [80.0, -5.0]]
 
 
 def f_inline(x: np.ndarray, u: np.ndarray, p: MotorcycleParams = P) -> np.ndarray:
-    """The corrected 7-state model of DESIGN.md 3.5, written out independently."""
+    """The corrected 7-state model of docs/mathematics.md, written out independently."""
     _, _, psi, phi, phid, v, delta = x
     vd, dd = u
     sigma = math.tan(delta) / p.p

@@ -53,7 +53,7 @@ def rel_residual(A, B, Q, P, *, r, rho):
 
 
 def scipy_care(A, B, Q, *, r, rho, L=None):
-    """The DESIGN 3.3 mapping onto scipy, called raw (no checks)."""
+    """The docs/mathematics.md mapping onto scipy, called raw (no checks)."""
     n, m = B.shape
     L = np.eye(n) if L is None else L
     Baug = np.hstack([B, L])
@@ -92,7 +92,7 @@ def test_fast_equals_scipy():
 
 
 def test_scipy_pitfall_reproduced_and_refused():
-    """DESIGN 3.3: scipy returns a wrong P at rho = 1 and 0.5 without raising."""
+    """docs/mathematics.md: scipy returns a wrong P at rho = 1 and 0.5 without raising."""
     A, B = unicycle_ab(0.3, 1.0)
     for rho in (1.0, 0.5):
         P = scipy_care(A, B, Q3, r=R_U, rho=rho)  # does not raise

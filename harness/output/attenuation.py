@@ -1,7 +1,7 @@
 """The H-infinity attenuation check: did a run keep the promise of eqs. 7.36 / 7.112?
 
 The chapter's Lyapunov argument (eqs. 7.98-7.111, with V = (1/2) e'Pe and P solving
-A'P + PA + Q - P((2/r) BB' - (1/rho^2) LL')P = 0, DESIGN.md 3.1) ends in
+A'P + PA + Q - P((2/r) BB' - (1/rho^2) LL')P = 0, docs/mathematics.md) ends in
 
     2V(T) + int_0^T e'Qe dt <= 2V(0) + rho^2 int_0^T |d|^2 dt          (7.36 / 7.112)
 

@@ -40,7 +40,7 @@ def method_name(m: dict[str, Any], role: str = "controller") -> str:
 
 
 def describe_metrics(m: dict[str, Any]) -> list[str]:
-    """The lines that describe a metrics dict (DESIGN.md section 2.3)."""
+    """The lines that describe a metrics dict (docs/metrics.md)."""
     lines = [
         f"scenario: {m.get('scenario', '-')}  vehicle: {m.get('vehicle', '-')}  "
         f"plant: {m.get('plant', '-')}",

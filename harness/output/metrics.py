@@ -1,4 +1,4 @@
-"""Run metrics (DESIGN.md section 2.3), computed from the float64 arrays of a run."""
+"""Run metrics (docs/metrics.md), computed from the float64 arrays of a run."""
 
 from __future__ import annotations
 

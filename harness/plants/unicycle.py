@@ -6,7 +6,7 @@ input (v, omega), which it turns into wheel-speed commands for two velocity serv
 
   omega_left  = (v - omega * track / 2) / r,   omega_right = (v + omega * track / 2) / r.
 
-The commands are rate-limited (DESIGN 4: a step to full speed spins the wheels). The
+The commands are rate-limited (measured: a step to full speed spins the wheels). The
 model is compiled once per plant; `reset` restores a state on the same MjData, so one
 plant object runs many scenarios.
 """

@@ -1,5 +1,5 @@
 """Reference paths for the riderless motorcycle (Sect. 7.4.7: lane following, lane change,
-overtaking; DESIGN.md 3.5 and 3.7).
+overtaking; docs/mathematics.md).
 
 The rear contact (x, y) follows a planar path at constant speed v_d = `speed`; psi_d is
 the path's tangent angle (unwrapped, continuous), sigma_d its curvature, and
@@ -9,7 +9,7 @@ With params.lean_steer (sigma = tan(delta) / (p cos(phi))), delta_d = atan(w),
 w = p sigma_d cos(phi_d), and delta_dot_d = w_dot / (1 + w^2),
 w_dot = p (sigma_dot_d cos(phi_d) - sigma_d sin(phi_d) phi_dot_d).
 
-The lean. Row 5 of the corrected model (DESIGN.md 3.5) reads
+The lean. Row 5 of the corrected model (docs/mathematics.md) reads
 
     h phi_ddot = g sin(phi) + cos(phi) [ (1 + kappa + h sigma sin(phi)) sigma v^2 + b psi_ddot ],
     psi_ddot = v_dot sigma + v sigma_dot.                                      (R)
@@ -27,7 +27,7 @@ path's, whatever the steering kinematics.)
   the tails are closed form there: tan(phi/4) = tan(phi_0/4) exp(+-sqrt(g/h) t). The lean
   therefore begins slightly before the curvature does (time constant sqrt(h/g) = 0.24 s).
   Construction takes 0.1-0.4 s (solve_bvp, tol 1e-11, nodes 5 ms apart and at the breaks).
-- lean="quasi_static": phi_d solves (R) with phi_ddot = 0 at each t (DESIGN.md 3.7,
+- lean="quasi_static": phi_d solves (R) with phi_ddot = 0 at each t (docs/mathematics.md,
   `balance_lean`), phi_dot_d is its time derivative (central difference, 1e-4 s). Row 5
   of f then differs from d/dt phi_dot_d by phi_ddot_d (measured: up to 0.23 rad/s^2 on
   the slalom at 5 m/s, 0.09 on the overtake), and phi_dot_d jumps where a blend begins or
@@ -90,7 +90,7 @@ def balance_lean(
     psi_ddot: FloatArray | float,
     p: MotorcycleParams,
 ) -> FloatArray:
-    """Quasi-static lean [rad]: the root of (R) with phi_ddot = 0 (DESIGN.md 3.7), vectorized.
+    """Quasi-static lean [rad]: the root of (R) with phi_ddot = 0 (docs/mathematics.md), vectorized.
 
     Divided by cos(phi): H(phi) = g tan(phi) + c + k sin(phi) = 0,
     c = (1 + kappa) sigma v^2 + b psi_ddot,
@@ -115,7 +115,7 @@ def roll_accel(
     phi: FloatArray, sigma: FloatArray, v: FloatArray, psi_ddot: FloatArray, p: MotorcycleParams
 ) -> FloatArray:
     """phi_ddot [rad/s^2] from (R): (1/h) {g sin phi + cos phi [(1 + kappa + h sigma sin phi)
-    sigma v^2 + b psi_ddot]} (row 5 of eq. 7.71, corrected as in DESIGN.md 3.5)."""
+    sigma v^2 + b psi_ddot]} (row 5 of eq. 7.71, corrected as in docs/mathematics.md)."""
     s, c = np.sin(phi), np.cos(phi)
     return np.asarray(
         (p.g * s + c * ((1.0 + p.kappa + p.h * sigma * s) * sigma * v**2 + p.b * psi_ddot)) / p.h

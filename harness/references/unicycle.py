@@ -2,7 +2,7 @@
 
 Every reference gives the state x_ref = (x_d [m], y_d [m], theta_d [rad]) and the
 feedforward u_ref = (v_d [m/s], omega_d [rad/s]) that moves the model of eq. 7.1 exactly
-along it (the u* of eq. 7.5, DESIGN.md 3.2), and the flat output (position, velocity,
+along it (the u* of eq. 7.5, docs/mathematics.md), and the flat output (position, velocity,
 acceleration of the planar point, eq. 7.54). theta_d = atan2(y_d', x_d') as in Sect.
 7.2.6, unwrapped (continuous in t, not wrapped to [-pi, pi): compare it through
 `Model.error`). The seed does not give its paths; these are:
