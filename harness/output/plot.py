@@ -200,31 +200,25 @@ def consistency_figure(arrays: RunArrays, checks: Assessment, *, title: str = ""
     s, t = checks.series, arrays.t
     n = len(arrays.state_names)
     ax_nees.plot(t, s["nees"], color=TRUE, lw=0.8, label=f"NEES ({n} dof)")
-    ax_nees.plot(t, s["nees_lo"], color=BAND, lw=1.0, ls="--", label="95 % band")
-    ax_nees.plot(t, s["nees_hi"], color=BAND, lw=1.0, ls="--", label="_nolegend_")
-    ax_nees.set_yscale("log")
-    ax_nees.set_ylabel("NEES [-]")
-    ax_nees.set_title(
-        "NEES = e' P^-1 e, e = estimate - true: "
-        + _band_fraction(s["nees"], s["nees_lo"], s["nees_hi"]),
-        fontsize="small",
-    )
-    _legend(ax_nees, ncol=2)
+    _band(ax_nees, t, s, "nees", "NEES = e' P^-1 e, e = estimate - true")
     ok = np.isfinite(s["nis"])
     ax_nis.plot(t[ok], s["nis"][ok], ".", color=EST, ms=1.5, label="NIS (dof: channels fused)")
-    ax_nis.plot(t, s["nis_lo"], color=BAND, lw=1.0, ls="--", label="95 % band")
-    ax_nis.plot(t, s["nis_hi"], color=BAND, lw=1.0, ls="--", label="_nolegend_")
-    ax_nis.set_yscale("log")
-    ax_nis.set_ylabel("NIS [-]")
-    ax_nis.set_title(
-        "NIS = nu' S^-1 nu, nu = z - prediction: "
-        + _band_fraction(s["nis"], s["nis_lo"], s["nis_hi"]),
-        fontsize="small",
-    )
-    _legend(ax_nis, ncol=2)
+    _band(ax_nis, t, s, "nis", "NIS = nu' S^-1 nu, nu = z - prediction")
     if title:
         fig.suptitle(title)
     return fig
+
+
+def _band(ax: Axes, t: np.ndarray, s: dict[str, np.ndarray], key: str, what: str) -> None:
+    """The two-sided 95 % band of series `key` (s[key + "_lo"], s[key + "_hi"]) on a log
+    axis, titled with its definition and the fraction of steps inside."""
+    lo, hi = s[f"{key}_lo"], s[f"{key}_hi"]
+    ax.plot(t, lo, color=BAND, lw=1.0, ls="--", label="95 % band")
+    ax.plot(t, hi, color=BAND, lw=1.0, ls="--", label="_nolegend_")
+    ax.set_yscale("log")
+    ax.set_ylabel(f"{key.upper()} [-]")
+    ax.set_title(f"{what}: " + _band_fraction(s[key], lo, hi), fontsize="small")
+    _legend(ax, ncol=2)
 
 
 def path_frame_figure(arrays: RunArrays, checks: Assessment, *, title: str = "") -> Figure:
