@@ -24,7 +24,7 @@ from typing import Any, Literal
 import numpy as np
 
 from unimoto.estimators.observability import unobservable_states
-from unimoto.harness import compiled
+from unimoto.harness import compiled, fused
 from unimoto.harness.build import Setup
 from unimoto.harness.output.arrays import RunArrays
 from unimoto.harness.plugins import ControllerPlugin, DiagnosticSeries, EstimatorPlugin, PluginError
@@ -391,11 +391,43 @@ def simulate(
     """
     fast = compiled.apply(setup)
     setup = fast.setup
-    run = _Run(scn, setup, stop)
-    run.unobservable = fast.unobservable
-    bar = _progress_bar(run.n_steps, scn.name or "run") if progress else None
-    failure: Failure | None = None
     wall0 = time.perf_counter()
+    run: _Run | None = None
+    failure: Failure | None = None
+    parts = fast.parts
+    if fast.parts and fused.eligible(setup):
+        run = _Run(scn, setup, stop)
+        bar = _progress_bar(run.n_steps, scn.name or "run") if progress else None
+        try:
+            run.start()
+            failure = fused.run_fused(run, bar)
+            parts = (*fast.parts, "loop")
+        except fused.Refused:
+            run = None  # the stage loop runs it again from the start
+        finally:
+            if bar is not None:
+                bar.close()
+    if run is None:
+        run = _Run(scn, setup, stop)
+        run.unobservable = fast.unobservable
+        failure = _stage_loop(run, progress)
+    loop_wall = time.perf_counter() - wall0
+    singular = getattr(setup.controller, "singular_events", None)
+    return LoopResult(
+        arrays=run.finish(),
+        failure=failure,
+        observability=run.obs.summary() if setup.estimator is not None else None,
+        singular_events=int(singular()) if callable(singular) else None,
+        loop_wall_s=loop_wall,
+        stage_s=run.spent,
+        compiled=parts,
+    )
+
+
+def _stage_loop(run: _Run, progress: bool) -> Failure | None:
+    """The stages of every control step of `run`, to its duration or first failure."""
+    bar = _progress_bar(run.n_steps, run.scn.name or "run") if progress else None
+    failure: Failure | None = None
     try:
         run.start()  # a plugin's reset may raise: a failure at t = 0
         for k in range(run.n_steps + 1):
@@ -409,17 +441,7 @@ def simulate(
     finally:
         if bar is not None:
             bar.close()
-    loop_wall = time.perf_counter() - wall0
-    singular = getattr(setup.controller, "singular_events", None)
-    return LoopResult(
-        arrays=run.finish(),
-        failure=failure,
-        observability=run.obs.summary() if setup.estimator is not None else None,
-        singular_events=int(singular()) if callable(singular) else None,
-        loop_wall_s=loop_wall,
-        stage_s=run.spent,
-        compiled=fast.parts,
-    )
+    return failure
 
 
 def _belief_or_none(b: object) -> Belief | None:

@@ -28,6 +28,7 @@ _UNSTABLE = (
     mujoco.mjtWarning.mjWARN_BADQACC,
     mujoco.mjtWarning.mjWARN_BADCTRL,
 )
+_UNSTABLE_AT = tuple((w, int(w)) for w in _UNSTABLE)
 
 
 def _warn(message: str) -> None:
@@ -41,10 +42,10 @@ def route_warnings() -> None:
 
 def instability(d: mujoco.MjData) -> PlantFailure | None:
     """Why the simulation in `d` cannot be trusted since its last reset, or None."""
-    if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+    if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
         return PlantFailure("diverged", "state is not finite")
-    for w in _UNSTABLE:
-        if d.warning[int(w)].number > 0:
+    for w, i in _UNSTABLE_AT:
+        if d.warning[i].number > 0:
             why = f"simulation is not finite: MuJoCo {w.name}, a NaN, Inf or huge value"
             return PlantFailure("diverged", why)
     return None

@@ -270,7 +270,7 @@ class MujocoUnicyclePlant:
             return unstable
         _, x_, y_, _ = d.qpos[self._qpos0 + 3 : self._qpos0 + 7]
         up = 1.0 - 2.0 * (x_ * x_ + y_ * y_)  # world z of the chassis z axis
-        tilt = float(np.arccos(np.clip(up, -1.0, 1.0)))
+        tilt = float(np.arccos(min(max(up, -1.0), 1.0)))  # np.clip's value, without its cost
         if tilt > _MAX_TILT:
             return PlantFailure(
                 "fell", f"chassis tilted {tilt:.2f} rad > {_MAX_TILT} rad (tipped over)"

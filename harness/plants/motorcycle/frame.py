@@ -3,6 +3,8 @@ rolling radius of a leaned ellipsoid tyre. Pure functions of numbers and arrays.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from unimoto.models.base import FloatArray
@@ -22,9 +24,13 @@ def euler_zyx_matrix(psi: float, theta: float, phi: float) -> FloatArray:
 def yaw_pitch_roll(R: FloatArray) -> tuple[float, float, float]:
     """Z-Y-X Euler angles (psi, theta, phi) [rad] of R = Rz(psi) Ry(theta) Rx(phi)."""
     psi = float(np.arctan2(R[1, 0], R[0, 0]))  # heading of the forward axis on the ground
-    theta = float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0)))
-    phi = float(np.arctan2(R[2, 1], R[2, 2]))
-    return psi, theta, phi
+    theta = float(np.arcsin(min(max(-R[2, 0], -1.0), 1.0)))  # np.clip's value, without its cost
+    return psi, theta, roll(R)
+
+
+def roll(R: FloatArray) -> float:
+    """The roll phi [rad] of R = Rz(psi) Ry(theta) Rx(phi)."""
+    return float(np.arctan2(R[2, 1], R[2, 2]))
 
 
 def ground_contact(centre: FloatArray, axle: FloatArray) -> FloatArray:
@@ -34,10 +40,14 @@ def ground_contact(centre: FloatArray, axle: FloatArray) -> FloatArray:
     (the direction of -z with its component along the axle removed), where that line meets
     the ground. At a lean phi it sits about r sin(phi) sideways of the centre's projection.
     """
-    a = axle / np.linalg.norm(axle)
-    down = np.array([0.0, 0.0, -1.0]) + a[2] * a  # -e_z minus its component along a
-    down /= np.linalg.norm(down)
+    # |a| as np.linalg.norm computes it (sqrt of a.dot(a)), without its checks.
+    a = axle / math.sqrt(axle.dot(axle))
+    down = _MINUS_Z + a[2] * a  # -e_z minus its component along a
+    down /= math.sqrt(down.dot(down))
     return np.asarray(centre + (centre[2] / -down[2]) * down)
+
+
+_MINUS_Z = np.array([0.0, 0.0, -1.0])
 
 
 def rolling_radius(r: float, half_width: float, phi: float) -> float:

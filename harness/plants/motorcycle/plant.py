@@ -24,7 +24,12 @@ from unimoto.harness.plants.base import ROLL_LIMIT_RAD, PlantFailure
 from unimoto.harness.plants.geometry import body_names, visual_geoms
 from unimoto.harness.plants.health import instability, route_warnings
 from unimoto.harness.plants.limits import ActuatorLimits
-from unimoto.harness.plants.motorcycle.frame import ground_contact, rolling_radius, yaw_pitch_roll
+from unimoto.harness.plants.motorcycle.frame import (
+    ground_contact,
+    roll,
+    rolling_radius,
+    yaw_pitch_roll,
+)
 from unimoto.harness.plants.motorcycle.identify import (
     Identity,
     identify,
@@ -262,11 +267,22 @@ class MujocoMotorcyclePlant:
         steps = max(1, round(duration / self.timestep))
         dt = m.opt.timestep
         allowed = self._parts.allowed
-        for _ in range(steps):
-            self._v_sp += v_dot * dt
-            self._delta_sp += delta_dot * dt
-            self._set_ctrl(delta_dot)
+        # The set-points of every physics step at once: each step adds v_dot dt and
+        # delta_dot dt to the last (an accumulate adds in order, as a loop would).
+        v_sp = np.add.accumulate(np.concatenate(([self._v_sp], np.full(steps, v_dot * dt))))
+        delta_sp = np.add.accumulate(
+            np.concatenate(([self._delta_sp], np.full(steps, delta_dot * dt)))
+        )
+        rows = np.tile(d.ctrl, (steps, 1))
+        parts = self._parts
+        rows[:, parts.act_drive] = v_sp[1:] / self._r_roll  # rear wheel rate [rad/s]
+        rows[:, parts.act_steer] = delta_sp[1:]  # steering angle [rad]
+        rows[:, parts.act_rate] = delta_dot  # steering rate [rad/s]
+        ctrl = d.ctrl
+        for row in rows:
+            ctrl[:] = row
             mujoco.mj_step(m, d)
+        self._v_sp, self._delta_sp = float(v_sp[-1]), float(delta_sp[-1])
         # Forbidden contacts are read once per call, from the contacts of its last physics
         # step. That misses nothing a run reports: a part other than a tyre reaches the
         # ground only in a fall, and a fall does not undo itself within one control period
@@ -334,7 +350,7 @@ class MujocoMotorcyclePlant:
             return unstable
         if self._touch is not None:
             return PlantFailure("fell", f"{self._touch} touched the ground")
-        phi = yaw_pitch_roll(d.xmat[self._parts.frame].reshape(3, 3))[2]
+        phi = roll(d.xmat[self._parts.frame].reshape(3, 3))
         if abs(phi) > ROLL_LIMIT_RAD:
             return PlantFailure("fell", f"roll {phi:+.2f} rad exceeds 1 rad")
         return None
