@@ -103,6 +103,30 @@ def _call_all() -> None:
     observability.unobservable_at(vehicles.MOTORCYCLE, prm, x, u, np.eye(7)[:2], 1e-9)
     v2 = np.zeros(2)
     flatness.step(x[:3].copy(), v2, False, v2, v2, v2, 1.0, 6.0, 5.0, 0.01, 0.1)
+    _call_fused(prm, mask, x, u, Q)
+
+
+def _call_fused(
+    prm: FloatArray, mask: np.ndarray, x: FloatArray, u: FloatArray, Q: FloatArray
+) -> None:
+    """One call of the fused step (harness/fused.py's argument types); its position error
+    check returns at once, so the arrays' contents do not matter."""
+    from unimoto.controllers.compiled import fused
+    from unimoto.controllers.compiled import riccati as cr
+    from unimoto.models.compiled import vehicles
+
+    n, m = len(x), len(u)
+    i = np.zeros(2, dtype=np.int64)
+    f1, f2, f3 = np.zeros(n), np.zeros((2, n)), np.zeros((2, n, n))
+    b = np.zeros(2, dtype=bool)
+    far = np.array([1e3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    fused.decide(
+        0, far, vehicles.MOTORCYCLE, prm, mask, fused.HINF_KF, f1, Q.copy(), i, np.ones(2), i,
+        b, np.zeros(2), np.eye(2), 0.0, Q, np.zeros((2, n)), np.zeros(n + 1, dtype=np.int64),
+        f1, u, True, Q, 1.0, 10.0, 2, 1.5, np.full(m, -np.inf), np.full(m, np.inf), cr.RULES,
+        Q.copy(), u.copy(), np.zeros(2), f2, f3, f2, f3, f2, np.zeros((2, 2)), np.zeros(2), b,
+        f3, f3, np.zeros((2, n, m)), np.zeros((2, m)), 100.0,
+    )  # fmt: skip
 
 
 def twin(obj: object) -> object | None:

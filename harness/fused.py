@@ -132,12 +132,15 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
         u_noise = run.rng_disturbance.standard_normal((n_steps, m)) * run.input_noise
     obs_counts = np.zeros(n + 1, dtype=np.int64)
     obs_counts[n] = n
-    code, prm, angles = ctrl._code, ctrl._prm, ctrl._angles
-    P_prev = np.array(ctrl.Q, dtype=np.float64)
-    u_prev = np.array(ctrl._u_prev, dtype=np.float64)
+    # The kernel's argument types are fixed (harness/compiled.py warms that one signature).
+    f64 = np.float64
+    code, prm, angles = int(ctrl._code), np.ascontiguousarray(ctrl._prm, f64), ctrl._angles
+    P_prev = np.array(ctrl.Q, dtype=f64)
+    u_prev = np.array(ctrl._u_prev, dtype=f64)
     cstate = np.array([0.0, np.nan])
-    Q, r, rho = ctrl.Q, float(ctrl.r), float(ctrl.rho)
-    policy, margin, lo, hi = POLICY[ctrl.on_infeasible], float(ctrl.rho_margin), ctrl._lo, ctrl._hi
+    Q, r, rho = np.ascontiguousarray(ctrl.Q, f64), float(ctrl.r), float(ctrl.rho)
+    policy, margin = int(POLICY[ctrl.on_infeasible]), float(ctrl.rho_margin)
+    lo, hi = np.ascontiguousarray(ctrl._lo, f64), np.ascontiguousarray(ctrl._hi, f64)
     ff = bool(ctrl.feedforward)
     assert a.P_ctrl is not None and a.A_lin is not None and a.B_lin is not None
     poses = a.body_pos is not None and a.body_quat is not None
@@ -146,8 +149,9 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
     at_limit = a.at_limit
     clock = time.perf_counter
     decide = fused.decide
+    failure: Failure | None = None
     for k in range(N):
-        xk = plant.state()
+        xk = np.ascontiguousarray(plant.state(), dtype=np.float64)
         a.t[k] = t[k]
         a.x[k] = xk
         a.vel[k] = plant.planar_velocity()
@@ -161,7 +165,8 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
             # position error below the bound (checked here, as the kernel does).
             if not np.hypot(*(xk[:2] - x_ref[k][:2])) < DIVERGED_POSITION_M:
                 raise Refused
-            return Failure("interrupted", f"stopped by signal {stop.signum}", float(t[k]))
+            failure = Failure("interrupted", f"stopped by signal {stop.signum}", float(t[k]))
+            break
         if k == n_steps:
             break
         c0 = clock()
@@ -204,7 +209,7 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
             nm: int(c) for nm, c in zip(model.state_names, obs_counts[:n], strict=True) if c
         }
         _store_filter(est, fx, fP)
-    return None
+    return failure
 
 
 def _decide(decide: Any, *args: Any) -> int:

@@ -1,0 +1,83 @@
+"""The fused loop (harness/fused.py): which runs take it, that it compiles nothing inside a
+run, and that it gives the stage loop's arrays bit for bit where the compiled-path test does
+not look (a run stopped by a signal part-way). tests/test_compiled_path.py compares every
+shipped scenario with the reference path, fused or not."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from unimoto.controllers.compiled import fused as kernel
+from unimoto.harness import compiled, fused
+from unimoto.harness.loop import StopFlag
+from unimoto.harness.run import run
+from unimoto.harness.scenario import load_named
+
+ARRAYS = ("t", "x", "x_ref", "u", "u_ref", "vel", "x_hat", "P_hat", "x_prior", "z_meas",
+          "vel_hat", "rho_used", "feasible", "P_ctrl", "A_lin", "B_lin", "at_limit")  # fmt: skip
+
+
+class StopAfter(StopFlag):
+    """A stop flag that reads as signal 2 from its `reads`-th reading on."""
+
+    def __init__(self, reads: int) -> None:
+        self._left = reads
+
+    @property  # type: ignore[override]
+    def signum(self) -> int | None:
+        self._left -= 1
+        return 2 if self._left < 0 else None
+
+    @signum.setter
+    def signum(self, value: int | None) -> None:  # a signal handler's write
+        self._left = -1
+
+
+@pytest.fixture(autouse=True)
+def _compiled(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(compiled.ENV, "1")
+
+
+def test_warm_compiles_the_one_signature_the_runs_use() -> None:
+    compiled.warm()
+    assert len(kernel.decide.signatures) == 1
+    for name in ("unicycle_circle", "motorcycle_lane_change", "unicycle_hinf_hinfkf"):
+        out = run(scenario=load_named(name, ["duration=1.0"]), out_dir=None)
+        assert "loop" in out.metrics["compiled_parts"], name
+    assert len(kernel.decide.signatures) == 1  # no compile inside a run
+
+
+def test_a_failing_run_is_decided_by_the_stage_loop() -> None:
+    out = run(scenario=load_named("motorcycle_xy_only"), out_dir=None)
+    assert out.metrics["status"] == "diverged"
+    assert "loop" not in out.metrics["compiled_parts"]
+    assert "controller" in out.metrics["compiled_parts"]
+
+
+def test_flatness_runs_on_the_stage_loop() -> None:
+    out = run(scenario=load_named("unicycle_flat_circle_ekf", ["duration=0.5"]), out_dir=None)
+    assert "loop" not in out.metrics["compiled_parts"]
+
+
+@pytest.mark.parametrize("name", ["motorcycle_lane_change", "unicycle_circle"])
+def test_a_stopped_run_matches_the_stage_loop(
+    name: str, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    scn = load_named(name, ["duration=3.0"])
+    a = run(scenario=scn, out_dir=None, stop=StopAfter(120))
+    monkeypatch.setattr(fused, "eligible", lambda setup: False)
+    b = run(scenario=scn, out_dir=None, stop=StopAfter(120))
+    assert "loop" in a.metrics["compiled_parts"] and "loop" not in b.metrics["compiled_parts"]
+    assert a.metrics["status"] == b.metrics["status"] == "interrupted"
+    assert a.metrics["message"] == b.metrics["message"]
+    for key in ARRAYS:
+        va, vb = getattr(a.arrays, key), getattr(b.arrays, key)
+        assert (va is None) == (vb is None), key
+        if va is not None:
+            assert va.shape == vb.shape and len(va) == 121, key
+            np.testing.assert_array_equal(va, vb, err_msg=key)
+    assert a.metrics["rmse"] == b.metrics["rmse"]
+    assert a.metrics.get("observability") == b.metrics.get("observability")
