@@ -150,6 +150,7 @@ class MujocoMotorcyclePlant:
         self._delta_sp = 0.0  # steering angle set-point [rad]
         self._touch: str | None = None
         self._kinematics: tuple[FloatArray, FloatArray, FloatArray] | None = None
+        self._scratch = (np.empty((2, 1)), np.empty((0, 0)))  # advance's, see _buffers
         self.body_names: tuple[str, ...] = body_names(m)
         self.geoms: list[GeomVisual] = visual_geoms(m)
         self.reset(np.zeros(7), np.zeros(2))
@@ -263,26 +264,27 @@ class MujocoMotorcyclePlant:
         """
         m, d = self.mjmodel, self.mjdata
         self._update_rolling_radius()
-        v_dot, delta_dot = (float(s) for s in np.asarray(u, dtype=np.float64))
+        uu = np.asarray(u, dtype=np.float64)
+        v_dot, delta_dot = float(uu[0]), float(uu[1])
         steps = max(1, round(duration / self.timestep))
         dt = m.opt.timestep
         allowed = self._parts.allowed
         # The set-points of every physics step at once: each step adds v_dot dt and
         # delta_dot dt to the last (an accumulate adds in order, as a loop would).
-        v_sp = np.add.accumulate(np.concatenate(([self._v_sp], np.full(steps, v_dot * dt))))
-        delta_sp = np.add.accumulate(
-            np.concatenate(([self._delta_sp], np.full(steps, delta_dot * dt)))
-        )
-        rows = np.tile(d.ctrl, (steps, 1))
-        parts = self._parts
-        rows[:, parts.act_drive] = v_sp[1:] / self._r_roll  # rear wheel rate [rad/s]
-        rows[:, parts.act_steer] = delta_sp[1:]  # steering angle [rad]
-        rows[:, parts.act_rate] = delta_dot  # steering rate [rad/s]
+        sp, rows = self._buffers(steps)
+        sp[0, 0], sp[1, 0] = self._v_sp, self._delta_sp
+        sp[0, 1:], sp[1, 1:] = v_dot * dt, delta_dot * dt
+        np.add.accumulate(sp, axis=1, out=sp)
         ctrl = d.ctrl
+        rows[:] = ctrl
+        parts = self._parts
+        rows[:, parts.act_drive] = sp[0, 1:] / self._r_roll  # rear wheel rate [rad/s]
+        rows[:, parts.act_steer] = sp[1, 1:]  # steering angle [rad]
+        rows[:, parts.act_rate] = delta_dot  # steering rate [rad/s]
         for row in rows:
             ctrl[:] = row
             mujoco.mj_step(m, d)
-        self._v_sp, self._delta_sp = float(v_sp[-1]), float(delta_sp[-1])
+        self._v_sp, self._delta_sp = float(sp[0, -1]), float(sp[1, -1])
         # Forbidden contacts are read once per call, from the contacts of its last physics
         # step. That misses nothing a run reports: a part other than a tyre reaches the
         # ground only in a fall, and a fall does not undo itself within one control period
@@ -296,6 +298,15 @@ class MujocoMotorcyclePlant:
         # mj_step leaves xpos / xmat at the start of its last step: bring them to qpos.
         mujoco.mj_kinematics(m, d)
         self._kinematics = None
+
+    def _buffers(self, steps: int) -> tuple[FloatArray, FloatArray]:
+        """Scratch arrays of `advance` for `steps` physics steps: set-points (2 x steps + 1)
+        and actuator controls (steps x nu), kept between calls."""
+        sp, rows = self._scratch
+        if rows.shape[0] != steps:
+            sp, rows = np.empty((2, steps + 1)), np.empty((steps, self.mjmodel.nu))
+            self._scratch = (sp, rows)
+        return sp, rows
 
     def _frame_kinematics(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Rear contact (3,), the velocity (3,) of the frame point there, and R (3 x 3).
