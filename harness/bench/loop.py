@@ -10,6 +10,7 @@
 - the peak resident memory of a 60 s motorcycle run and the start-up the compiled kernels
   add with a warm disk cache (fresh child processes).
 
+The compiled run and the replay are each timed REPEATS times and the fastest kept.
 Figures are ratios of times taken in the same run of the benchmark, so they mean
 something on a shared, noisy machine; absolute seconds are printed for context.
 """
@@ -30,6 +31,10 @@ import yaml
 
 from unimoto.harness import compiled, shipped
 from unimoto.harness.scenario import Scenario, validate
+
+# Timed repeats of the compiled run and of the replay; each figure is the fastest (timeit's
+# rule: a shared machine only adds time).
+REPEATS = 3
 
 # The shipped scenarios the issue names: what users run.
 VEHICLES = {"motorcycle": "motorcycle_lane_change", "unicycle": "unicycle_circle"}
@@ -80,7 +85,9 @@ def bench_vehicle(vehicle: str, out_dir: Path) -> dict[str, Any]:
     compiled.warm()
     with _path("1"):
         run(scenario=scn, out_dir=out_dir, plants=plants)  # warm-up: imports, MJCF, caches
-        fast = run(scenario=scn, out_dir=out_dir, plants=plants)
+        # The fastest of REPEATS runs, as the replay is the fastest of its repeats.
+        tries = [run(scenario=scn, out_dir=out_dir, plants=plants) for _ in range(REPEATS)]
+        fast = min(tries, key=lambda o: float(o.metrics["timing"]["loop_s"]))
     with _path("0"):
         ref = run(scenario=scn, out_dir=out_dir, plants=plants)
     setup = build(scn, plants)
@@ -95,11 +102,12 @@ def bench_vehicle(vehicle: str, out_dir: Path) -> dict[str, Any]:
     rec = record_controls(setup.plant, x0, u0, arrays.u[:-1], dt)
     same = bool(np.array_equal(setup.plant.state(), arrays.x[-1]))
     m, d = mujoco_of(setup.plant)
-    replay_s, reached = replay_seconds(m, rec)
+    replay_s, reached = replay_seconds(m, rec, repeats=REPEATS)
     setup.plant.reset(x0, u0)
     gravity_off_s = bare_step_seconds(m, d, scn.duration)
     fm, rm = fast.metrics, ref.metrics
-    loop_s, run_s = float(fm["timing"]["loop_s"]), float(fm["wall_time_s"])
+    loop_s = float(fm["timing"]["loop_s"])
+    run_s = min(float(o.metrics["wall_time_s"]) for o in tries)
     loop_ref, run_ref = float(rm["timing"]["loop_s"]), float(rm["wall_time_s"])
     return {
         "scenario": VEHICLES[vehicle],

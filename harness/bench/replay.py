@@ -63,15 +63,20 @@ def record_controls(
     return Replay(state0, np.array(seen), np.array(d.qpos))
 
 
-def replay_seconds(model: mujoco.MjModel, replay: Replay) -> tuple[float, bool]:
-    """(wall time [s] of the bare replay, whether it reached the run's final state)."""
-    d = mujoco.MjData(model)
-    mujoco.mj_setState(model, d, replay.state0, _SPEC)
-    controls = replay.controls
-    ctrl = d.ctrl
-    t0 = time.perf_counter()
-    for c in controls:
-        ctrl[:] = c
-        mujoco.mj_step(model, d)
-    elapsed = time.perf_counter() - t0
-    return elapsed, bool(np.array_equal(d.qpos, replay.final_qpos))
+def replay_seconds(model: mujoco.MjModel, replay: Replay, repeats: int = 3) -> tuple[float, bool]:
+    """(wall time [s] of the bare replay, the fastest of `repeats`; whether every repeat
+    reached the run's final state). The fastest, as timeit reports: the yardstick is the
+    physics' own cost, and a shared machine only ever adds to it."""
+    best, reached = float("inf"), True
+    for _ in range(repeats):
+        d = mujoco.MjData(model)
+        mujoco.mj_setState(model, d, replay.state0, _SPEC)
+        controls = replay.controls
+        ctrl = d.ctrl
+        t0 = time.perf_counter()
+        for c in controls:
+            ctrl[:] = c
+            mujoco.mj_step(model, d)
+        best = min(best, time.perf_counter() - t0)
+        reached = reached and bool(np.array_equal(d.qpos, replay.final_qpos))
+    return best, reached
