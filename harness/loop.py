@@ -387,7 +387,9 @@ def simulate(
     """Run the loop of one built scenario to its duration or its first failure.
 
     The built-in parts run as their compiled twins unless the reference path is asked for
-    (harness/compiled.py); plugins and parts without a twin run their Python code.
+    (harness/compiled.py); plugins and parts without a twin run their Python code. Where
+    every part has a twin the fused loop runs the steps (harness/fused.py); a run it does
+    not decide runs again here, stage by stage, from the start.
     """
     fast = compiled.apply(setup)
     setup = fast.setup
