@@ -104,6 +104,25 @@ def _call_all() -> None:
     v2 = np.zeros(2)
     flatness.step(x[:3].copy(), v2, False, v2, v2, v2, 1.0, 6.0, 5.0, 0.01, 0.1)
     _call_fused(prm, mask, x, u, Q)
+    _call_plants()
+
+
+def _call_plants() -> None:
+    """One call of each plant kernel, on a one-body model (no physics step taken)."""
+    import mujoco
+
+    from unimoto.harness.plants.compiled import motorcycle
+
+    m = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><freejoint/><geom size='0.1'/></body></worldbody></mujoco>"
+    )
+    d = mujoco.MjData(m)
+    motorcycle.state(d.xpos, d.xmat, d.qvel, d.qpos, 1, 1, 0, 0, np.empty(7), np.empty(2))
+    acts = np.zeros(3, dtype=np.int64)
+    motorcycle.advance(
+        m._address, d._address, d.ctrl, d.xmat, 1, 0.3, 0.03, 0.0, 0.0, 0.0, 0.0, 0.0,
+        0.001, 0, acts,
+    )  # fmt: skip
 
 
 def _call_fused(

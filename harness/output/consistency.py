@@ -27,7 +27,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 
 from unimoto.models.base import FloatArray
 
@@ -41,7 +41,15 @@ def chi2_band(dof: float | np.ndarray, level: float = BAND_LEVEL) -> tuple[Float
     """
     a = (1.0 - level) / 2.0
     d = np.asarray(dof, dtype=np.float64)
-    return np.asarray(chi2.ppf(a, d)), np.asarray(chi2.ppf(1.0 - a, d))
+    return chi2_ppf(a, d), chi2_ppf(1.0 - a, d)
+
+
+def chi2_ppf(q: float, dof: FloatArray) -> FloatArray:
+    """F^-1(q) of chi-square with `dof` degrees of freedom (nan where dof <= 0): scipy's
+    `stats.chi2.ppf`, 2 gammaincinv(dof / 2, q), without importing scipy.stats (18 MB
+    and 0.3 s a process)."""
+    with np.errstate(invalid="ignore"):
+        return np.asarray(np.where(dof > 0.0, 2.0 * gammaincinv(dof / 2.0, q), np.nan))
 
 
 def binomial_halfwidth(p: float, n: int, *, z: float = 4.0) -> float:

@@ -3,11 +3,11 @@
 The cache lives in a user cache folder, $XDG_CACHE_HOME/unimoto/numba (default
 ~/.cache/unimoto/numba), never beside the sources: an install folder may be read-only, and
 an editable install's link tree is rebuilt (and its __pycache__ emptied) by every
-reinstall. Inside it, one folder per hash of the kernel sources (models/compiled,
-controllers/compiled, estimators/compiled): numba checks only the file of the function it
-loads, not the files of the kernels it inlined, so a change anywhere starts a fresh
-folder instead of loading a stale inlined callee. NUMBA_CACHE_DIR is read when numba is
-imported, so this module sets it before importing numba; a value the user set wins.
+reinstall. Inside it, one folder per hash of the kernel sources (KERNEL_PACKAGES): numba
+checks only the file of the function it loads, not the files of the kernels it inlined, so
+a change anywhere starts a fresh folder instead of loading a stale inlined callee.
+NUMBA_CACHE_DIR is read when numba is imported, so this module sets it before importing
+numba; a value the user set wins.
 """
 
 from __future__ import annotations
@@ -17,7 +17,12 @@ import os
 from pathlib import Path
 from typing import Any
 
-KERNEL_PACKAGES = ("models/compiled", "controllers/compiled", "estimators/compiled")
+KERNEL_PACKAGES = (
+    "models/compiled",
+    "controllers/compiled",
+    "estimators/compiled",
+    "harness/plants/compiled",
+)
 
 
 def user_cache_dir() -> Path:

@@ -151,6 +151,13 @@ class MujocoMotorcyclePlant:
         self._touch: str | None = None
         self._kinematics: tuple[FloatArray, FloatArray, FloatArray] | None = None
         self._scratch = (np.empty((2, 1)), np.empty((0, 0)))  # advance's, see _buffers
+        # The compiled twins of state() and advance() (harness/plants/compiled/motorcycle.py)
+        # run when the compiled path is on at reset(); their outputs and MjData's arrays.
+        self._kernels = False
+        self._acts = np.array([parts.act_drive, parts.act_steer, parts.act_rate], dtype=np.int64)
+        self._x_buf, self._vel_buf = np.empty(7), np.empty(2)
+        self._fresh = False  # _x_buf / _vel_buf (and _phi, _finite) hold the present state
+        self._phi, self._finite = 0.0, True
         self.body_names: tuple[str, ...] = body_names(m)
         self.geoms: list[GeomVisual] = visual_geoms(m)
         self.reset(np.zeros(7), np.zeros(2))
@@ -214,6 +221,8 @@ class MujocoMotorcyclePlant:
         self._pitch0 = theta
         mujoco.mj_forward(m, d)
         self._kinematics = None
+        self._fresh = False
+        self._kernels = _kernels_enabled()
 
     def _set_frame_velocity(
         self,
@@ -263,12 +272,22 @@ class MujocoMotorcyclePlant:
         at the lean of the start of the call (updated once per call).
         """
         m, d = self.mjmodel, self.mjdata
-        self._update_rolling_radius()
         uu = np.asarray(u, dtype=np.float64)
         v_dot, delta_dot = float(uu[0]), float(uu[1])
         steps = max(1, round(duration / self.timestep))
         dt = m.opt.timestep
-        allowed = self._parts.allowed
+        self._kinematics = None
+        self._fresh = False
+        if self._kernels:
+            from unimoto.harness.plants.compiled import motorcycle as kernels
+
+            self._v_sp, self._delta_sp, self._r_roll = kernels.advance(
+                m._address, d._address, d.ctrl, d.xmat, self._parts.frame, self._r, self._w,
+                self._sink, self._v_sp, self._delta_sp, v_dot, delta_dot, dt, steps, self._acts,
+            )  # fmt: skip
+            self._check_contacts()
+            return
+        self._update_rolling_radius()
         # The set-points of every physics step at once: each step adds v_dot dt and
         # delta_dot dt to the last (an accumulate adds in order, as a loop would).
         sp, rows = self._buffers(steps)
@@ -285,6 +304,14 @@ class MujocoMotorcyclePlant:
             ctrl[:] = row
             mujoco.mj_step(m, d)
         self._v_sp, self._delta_sp = float(sp[0, -1]), float(sp[1, -1])
+        self._check_contacts()
+        # mj_step leaves xpos / xmat at the start of its last step: bring them to qpos.
+        mujoco.mj_kinematics(m, d)
+
+    def _check_contacts(self) -> None:
+        """Latch the first forbidden ground contact among those of the last physics step."""
+        m, d = self.mjmodel, self.mjdata
+        allowed = self._parts.allowed
         # Forbidden contacts are read once per call, from the contacts of its last physics
         # step. That misses nothing a run reports: a part other than a tyre reaches the
         # ground only in a fall, and a fall does not undo itself within one control period
@@ -295,9 +322,6 @@ class MujocoMotorcyclePlant:
             pair = d.contact.geom[: d.ncon]
             g = int(pair[~allowed[pair]][0])
             self._touch = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
-        # mj_step leaves xpos / xmat at the start of its last step: bring them to qpos.
-        mujoco.mj_kinematics(m, d)
-        self._kinematics = None
 
     def _buffers(self, steps: int) -> tuple[FloatArray, FloatArray]:
         """Scratch arrays of `advance` for `steps` physics steps: set-points (2 x steps + 1)
@@ -329,8 +353,23 @@ class MujocoMotorcyclePlant:
         self._kinematics = (contact, d.qvel[dr : dr + 3] + spin, R.copy())
         return self._kinematics
 
+    def _state_kernel(self) -> None:
+        """_x_buf, _vel_buf from the compiled twin of state() and planar_velocity()."""
+        if not self._fresh:
+            from unimoto.harness.plants.compiled import motorcycle as kernels
+
+            d, parts = self.mjdata, self._parts
+            self._phi, self._finite = kernels.state(
+                d.xpos, d.xmat, d.qvel, d.qpos, parts.frame, parts.rear, parts.dof_root,
+                parts.qpos["steer"], self._x_buf, self._vel_buf,
+            )  # fmt: skip
+            self._fresh = True
+
     def state(self) -> FloatArray:
         """Paper state (7,): rear contact x, y, heading, roll, roll rate, speed, steering."""
+        if self._kernels:
+            self._state_kernel()
+            return self._x_buf.copy()
         d = self.mjdata
         contact, vel, R = self._frame_kinematics()
         psi, theta, phi = yaw_pitch_roll(R)
@@ -350,18 +389,24 @@ class MujocoMotorcyclePlant:
 
     def planar_velocity(self) -> FloatArray:
         """(x_dot, y_dot) [m/s] of the rear frame's point at the rear contact."""
+        if self._kernels:
+            self._state_kernel()
+            return self._vel_buf.copy()
         return np.asarray(self._frame_kinematics()[1][:2].copy())
 
     def failure(self) -> PlantFailure | None:
         """None while the bike is up, else why not: NaN, a non-tyre ground contact (latched
         since reset), or |roll| > 1 rad."""
         d = self.mjdata
-        unstable = instability(d)
+        if self._kernels:  # the state kernel's finite test and roll: the same numbers
+            self._state_kernel()
+            unstable, phi = instability(d, finite=self._finite), self._phi
+        else:
+            unstable, phi = instability(d), roll(d.xmat[self._parts.frame].reshape(3, 3))
         if unstable is not None:
             return unstable
         if self._touch is not None:
             return PlantFailure("fell", f"{self._touch} touched the ground")
-        phi = roll(d.xmat[self._parts.frame].reshape(3, 3))
         if abs(phi) > ROLL_LIMIT_RAD:
             return PlantFailure("fell", f"roll {phi:+.2f} rad exceeds 1 rad")
         return None
@@ -376,3 +421,10 @@ class MujocoMotorcyclePlant:
         """World positions (nbody-1 x 3) and wxyz quaternions (nbody-1 x 4), world left out."""
         d = self.mjdata
         return np.array(d.xpos[1:]), np.array(d.xquat[1:])
+
+
+def _kernels_enabled() -> bool:
+    """Whether runs take the compiled path (harness/compiled.py)."""
+    from unimoto.harness import compiled
+
+    return compiled.enabled()

@@ -1,0 +1,79 @@
+"""The compiled twins of the motorcycle plant's per-step Python give its numbers bit for bit.
+
+numpy's arctan2 and arcsin (models/compiled/npmath.py) against numpy on random arguments;
+the state kernel against `MujocoMotorcyclePlant.state` and `planar_velocity`, and the advance kernel
+(mj_step called by address) against the Python advance, over a second of random inputs on
+two plants side by side: the MjData states must stay equal to the last bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from unimoto.harness import compiled
+from unimoto.harness.plants.motorcycle.plant import MujocoMotorcyclePlant
+from unimoto.models.compiled.jit import njit
+from unimoto.models.compiled.npmath import arcsin, arctan2
+
+
+@njit
+def _atan2_all(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    out = np.empty(len(y))
+    for i in range(len(y)):
+        out[i] = arctan2(y[i], x[i])
+    return out
+
+
+@njit
+def _asin_all(s: np.ndarray) -> np.ndarray:
+    out = np.empty(len(s))
+    for i in range(len(s)):
+        out[i] = arcsin(s[i])
+    return out
+
+
+def test_arctan2_and_arcsin_are_numpys() -> None:
+    rng = np.random.default_rng(7)
+    y, x = rng.uniform(-5, 5, 50_000), rng.uniform(-5, 5, 50_000)
+    s = rng.uniform(-1, 1, 50_000)
+    np.testing.assert_array_equal(_atan2_all(y, x), np.arctan2(y, x))
+    np.testing.assert_array_equal(_asin_all(s), np.arcsin(s))
+    edge = np.array([0.0, -0.0, 1.0, -1.0, np.inf, -np.inf, np.nan])
+    np.testing.assert_array_equal(_atan2_all(edge, edge[::-1].copy()), np.arctan2(edge, edge[::-1]))
+
+
+def _plant(kernels: bool, monkeypatch: pytest.MonkeyPatch) -> MujocoMotorcyclePlant:
+    monkeypatch.setenv(compiled.ENV, "1" if kernels else "0")
+    plant = MujocoMotorcyclePlant(timestep=0.001)
+    plant.reset(np.array([0.0, 0.0, 0.3, 0.02, 0.0, 5.0, 0.01]), np.array([0.0, 0.0]))
+    assert plant._kernels is kernels
+    return plant
+
+
+def test_state_and_advance_kernels_match_the_python_plant(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    compiled.warm()
+    fast, ref = _plant(True, monkeypatch), _plant(False, monkeypatch)
+    rng = np.random.default_rng(11)
+    for k in range(100):
+        np.testing.assert_array_equal(fast.state(), ref.state(), err_msg=f"state at {k}")
+        np.testing.assert_array_equal(fast.planar_velocity(), ref.planar_velocity())
+        u = rng.normal(0.0, [0.3, 0.2])
+        fast.advance(u, 0.01)
+        ref.advance(u, 0.01)
+        for name in ("qpos", "qvel", "ctrl", "xpos", "xmat", "act"):
+            a, b = getattr(fast.mjdata, name), getattr(ref.mjdata, name)
+            np.testing.assert_array_equal(a, b, err_msg=f"{name} at step {k}")
+        assert fast._r_roll == ref._r_roll and fast._v_sp == ref._v_sp
+        assert fast.failure() == ref.failure()
+        np.testing.assert_array_equal(fast.measured_input(), ref.measured_input())
+    # A roll past the limit and a non-finite state: the same verdicts, the same words.
+    for plant in (fast, ref):
+        plant.reset(np.array([0.0, 0.0, 0.0, 1.2, 0.0, 5.0, 0.0]), np.array([0.0, 0.0]))
+    assert fast.failure() == ref.failure() and ref.failure() is not None
+    for plant in (fast, ref):
+        plant.mjdata.qvel[3] = np.nan  # outside the plant's own steps: drop its caches
+        plant._fresh, plant._kinematics = False, None
+    assert fast.failure() == ref.failure() and ref.failure().status == "diverged"  # type: ignore[union-attr]
