@@ -112,3 +112,14 @@ def test_groups_use_the_marginal_covariance() -> None:
 def test_a_singular_covariance_gives_nan_not_an_error() -> None:
     v = nees(np.ones((2, 2)), np.array([np.zeros((2, 2)), np.eye(2)]))
     assert np.isnan(v[0]) and v[1] == pytest.approx(2.0)
+
+
+def test_chi2_ppf_is_scipy_stats_bit_for_bit() -> None:
+    from scipy.stats import chi2
+
+    from unimoto.harness.output.consistency import chi2_ppf
+
+    rng = np.random.default_rng(3)
+    dof = np.concatenate([np.arange(0.0, 40.0), rng.uniform(0.01, 60.0, 500), [-1.0]])
+    for q in (0.0, 0.005, 0.025, 0.5, 0.975, 0.995):
+        np.testing.assert_array_equal(chi2_ppf(q, dof), chi2.ppf(q, dof))
