@@ -35,7 +35,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from unimoto.estimators.ekf import check_belief_init, check_idx, check_meas_std, meas_noise
 from unimoto.models.base import FloatArray, Model, wrap_angle
@@ -165,6 +164,8 @@ class DerivativeFreeKF:
         self.speed_min = float(speed_min)
         self.heading_var = float(heading_var)
         self.speed_std0 = float(speed_std0)
+        from filterpy.kalman import KalmanFilter  # filterpy loads scipy.stats: on use
+
         self._kf = KalmanFilter(dim_x=4, dim_z=2, dim_u=2)
         self._theta = 0.0
         self._theta_var0 = 0.0

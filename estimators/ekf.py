@@ -11,13 +11,11 @@ other filters of this package.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from functools import partial
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
-from filterpy.kalman import predict as kf_predict
-from filterpy.kalman import update as kf_update
 
 from unimoto.models.base import FloatArray, Model, rk4_step, wrap_angle
 from unimoto.models.belief import Belief
@@ -161,6 +159,8 @@ def ekf_predict(
 
     x (n,), P (n x n), u (m,), Q (n x n) -> (x^- (n,), P^- (n x n)); A = I + dt Jx at (x, u).
     """
+    from filterpy.kalman import predict as kf_predict  # filterpy loads scipy.stats: on use
+
     A = transition(model, x, u, dt)  # eq. 7.63
     _, P_minus = kf_predict(x, P, A, Q)  # P^- = A P A' + Q
     x_minus = wrap_states(propagate(model, x, u, dt, max_step=max_step), angle_mask(model))
@@ -183,6 +183,8 @@ def ekf_update(
     """
     if idx.size == 0:
         return x, P
+    from filterpy.kalman import update as kf_update
+
     C = selection_matrix(idx, len(x))
     y = residual(z, x[idx], mask[idx])
     x_new, P_new = kf_update(x, P, x[idx] + y, R, C)  # K = P C' S^-1; Joseph form for P
@@ -192,14 +194,20 @@ def ekf_update(
 # --------------------------------------------------------------------------- the object
 
 
-class _ModelMeanEKF(ExtendedKalmanFilter):  # type: ignore[misc]
-    """filterpy's EKF with the prior mean taken from the nonlinear model (its documented hook)."""
+@functools.cache
+def _model_mean_ekf() -> type:
+    """filterpy's EKF with the prior mean taken from the nonlinear model (its documented
+    hook); made at first use, as filterpy's import loads scipy.stats (about 18 MB)."""
+    from filterpy.kalman import ExtendedKalmanFilter
 
-    x: FloatArray
-    mean_step: Callable[[FloatArray, FloatArray], FloatArray]
+    class ModelMeanEKF(ExtendedKalmanFilter):  # type: ignore[misc]
+        x: FloatArray
+        mean_step: Callable[[FloatArray, FloatArray], FloatArray]
 
-    def predict_x(self, u: FloatArray = 0) -> None:  # type: ignore[assignment]
-        self.x = self.mean_step(self.x, u)
+        def predict_x(self, u: FloatArray = 0) -> None:  # type: ignore[assignment]
+            self.x = self.mean_step(self.x, u)
+
+    return ModelMeanEKF
 
 
 class EKF:
@@ -226,7 +234,7 @@ class EKF:
         self.process_var = check_process_var(process_var, model.n)
         self.max_step = float(max_step)
         self._mask = angle_mask(model)
-        self._kf = _ModelMeanEKF(dim_x=model.n, dim_z=model.n)
+        self._kf = _model_mean_ekf()(dim_x=model.n, dim_z=model.n)
         self._kf.x = np.zeros(model.n)
         self._kf.P = np.eye(model.n)
 

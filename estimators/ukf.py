@@ -10,7 +10,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from unimoto.estimators.ekf import (
     DEFAULT_PROCESS_VAR,
@@ -70,6 +69,8 @@ class UKF:
         self.max_step = float(max_step)
         self._mask = angle_mask(model)
         mask = self._mask
+        from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
         points = MerweScaledSigmaPoints(
             n,
             alpha=alpha,
