@@ -188,9 +188,15 @@ def bench_memory(out_dir: Path) -> dict[str, float]:
     tree["name"] = "bench_motorcycle_60s"
     scn_path = out_dir / "bench_motorcycle_60s.yaml"
     scn_path.write_text(yaml.safe_dump(tree))
+    # The peak of the child's own memory: VmHWM (Linux), which exec starts afresh. ru_maxrss
+    # is kept across exec, so a child forked from this (large) process would report the
+    # parent's size at the fork (the 411-589 MB seen inside earlier full benches).
     code = (
         "import resource, sys; from unimoto.harness.cli import main; rc = main(sys.argv[1:]); "
-        "print('MAXRSS_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(rc)"
+        "hwm = [ln.split()[1] for ln in open('/proc/self/status') if ln.startswith('VmHWM')] "
+        "if sys.platform == 'linux' else []; "
+        "print('MAXRSS_KB', hwm[0] if hwm else "
+        "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(rc)"
     )
     proc = subprocess.run(
         [sys.executable, "-c", code, "run", str(scn_path), "--out", str(out_dir)],
