@@ -118,10 +118,11 @@ def _call_plants() -> None:
     )
     d = mujoco.MjData(m)
     motorcycle.state(d.xpos, d.xmat, d.qvel, d.qpos, 1, 1, 0, 0, np.empty(7), np.empty(2))
+    _call_motorcycle_step(m, d)
     acts = np.zeros(3, dtype=np.int64)
     motorcycle.advance(
-        m._address, d._address, d.ctrl, d.xmat, 1, 0.3, 0.03, 0.0, 0.0, 0.0, 0.0, 0.0,
-        0.001, 0, acts,
+        m._address, d._address, np.zeros(1), d.xmat, 1, 0.3, 0.03, 0.0, 0.0, 0.0, 0.0, 0.0,
+        0.001, 0, acts, np.zeros(1), np.zeros((4, 3)), np.zeros(3, dtype=bool),
     )  # fmt: skip
 
 
@@ -260,3 +261,35 @@ def _observability_test(
         return out
 
     return test
+
+
+def _call_motorcycle_step(m: Any, d: Any) -> None:
+    """One call of the motorcycle's fused step with harness/fused.py's argument types, on
+    the one-body model `m` (it samples only: no decision, no physics step)."""
+    from unimoto.controllers.compiled import riccati as cr
+    from unimoto.harness.plants.compiled import motorcycle_step as ms
+
+    n, nu, N = 7, 2, 2
+    i64, b = np.zeros(3, dtype=np.int64), np.zeros(3, dtype=bool)
+    ints = np.array([1, 1, 0, 0, 1, time.CLOCK_MONOTONIC], dtype=np.int64)
+    plant = (
+        m._address, d._address, d.xpos, d.xmat, d.xquat, d.qvel, d.qpos, d.ctrl,
+        d.actuator_force, d.warning.number, i64, np.ones(1, dtype=bool), ints, np.ones(6),
+        np.zeros(3), i64, np.zeros((4, 3)), np.empty(7), np.empty(2), b,
+    )  # fmt: skip
+    f1, f2, f3 = np.zeros(N), np.zeros((N, n)), np.zeros((N, n, n))
+    rows = (np.arange(N, dtype=np.float64), f2.copy(), np.zeros((N, 2)), np.zeros((N, 1, 3)),
+            np.zeros((N, 1, 4)), np.zeros((N, nu), dtype=bool), f2, np.zeros((N, nu)),
+            np.zeros((N, 2)), np.zeros((N, nu)), False)  # fmt: skip
+    sens = (i64, np.zeros(3), i64, b)
+    filt = (0, np.zeros(n), np.eye(n), np.eye(3), 0.0, np.eye(n), np.zeros((3, n)),
+            np.zeros(n + 1, dtype=np.int64))  # fmt: skip
+    Q, v = np.eye(n), np.zeros(nu)
+    ctl = (1, np.zeros(6), np.zeros(n, dtype=bool), True, Q, 1.0, 10.0, 2, 1.5, v, v,
+           cr.RULES, Q, v, np.zeros(2), f2, f3, f2, f3, f2, np.zeros((N, 2)), f1,
+           np.zeros(N, dtype=bool), f3, f3, np.zeros((N, n, nu)), np.zeros((N, nu)),
+           f1)  # fmt: skip
+    pred = (0, Q, 0.0, 0.01)
+    geoms = np.zeros((0, 2), dtype=np.int32)
+    ms.control_step(0, True, False, geoms, plant, rows, sens, filt, ctl, pred, np.zeros(3),
+                    np.zeros(2, dtype=np.int64))  # fmt: skip

@@ -127,6 +127,7 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
         theta, W, C_obs = 0.0, np.zeros((n, n)), np.zeros((0, n))
         rows = (np.zeros((0, n)), np.zeros((0, n, n)), np.zeros((0, n)), np.zeros((0, n, n)),
                 np.zeros((0, n)), np.zeros((0, 2)))  # fmt: skip
+        odometry = False
     u_noise = None
     if run.input_noise is not None:
         u_noise = run.rng_disturbance.standard_normal((n_steps, m)) * run.input_noise
@@ -150,6 +151,20 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
     clock = time.perf_counter
     decide = fused.decide
     failure: Failure | None = None
+    if kind != fused.NO_FILTER and odometry:
+        pass  # the filter predicts with what the sensors report: the Python steps below
+    elif _kernel_plant(plant) and poses and at_limit is not None:
+        ctl_args = (code, prm, angles, ff, Q, r, rho, policy, margin, lo, hi, cr.RULES, P_prev,
+                    u_prev, cstate, *rows, a.rho_used, a.feasible, a.P_ctrl, a.A_lin, a.B_lin,
+                    a.u, a.solve_us)  # fmt: skip
+        filt = (kind, fx, fP, R_all, theta, W, C_obs, obs_counts)
+        pred = (kind, Q_pred if kind else np.zeros((n, n)), max_step if kind else 0.0, dt)
+        sens = (s_idx, s_std, s_every, s_angle)
+        noisy = u_noise is not None
+        rows_run = (t, a.x, a.vel, a.body_pos, a.body_quat, at_limit, x_ref, u_ff, noise,
+                    u_noise if noisy else np.zeros((n_steps, m)), noisy)  # fmt: skip
+        failure = _kernel_steps(run, bar, dt, sens, filt, ctl_args, pred, rows_run)
+        N = 0  # the steps are done
     for k in range(N):
         xk = np.ascontiguousarray(plant.state(), dtype=np.float64)
         a.t[k] = t[k]
@@ -171,11 +186,11 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
             break
         c0 = clock()
         status = _decide(
-            decide, k, xk, code, prm, angles, kind, fx, fP, s_idx, s_std, s_every, s_angle,
-            noise[k], R_all, theta, W, C_obs, obs_counts, x_ref[k], u_ff[k], ff, Q, r, rho,
-            policy, margin, lo, hi, cr.RULES, P_prev, u_prev, cstate, *rows, a.rho_used,
-            a.feasible, a.P_ctrl, a.A_lin, a.B_lin, a.u, DIVERGED_POSITION_M,
-        )  # fmt: skip
+                decide, k, xk, code, prm, angles, kind, fx, fP, s_idx, s_std, s_every, s_angle,
+                noise[k], R_all, theta, W, C_obs, obs_counts, x_ref[k], u_ff[k], ff, Q, r, rho,
+                policy, margin, lo, hi, cr.RULES, P_prev, u_prev, cstate, *rows, a.rho_used,
+                a.feasible, a.P_ctrl, a.A_lin, a.B_lin, a.u, DIVERGED_POSITION_M,
+            )  # fmt: skip
         c1 = clock()
         if status != fused.DECIDED:
             raise Refused
@@ -209,6 +224,59 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
             nm: int(c) for nm, c in zip(model.state_names, obs_counts[:n], strict=True) if c
         }
         _store_filter(est, fx, fP)
+    return failure
+
+
+def _kernel_plant(plant: Any) -> bool:
+    """Whether `plant` is a MuJoCo motorcycle plant on its compiled path."""
+    from unimoto.harness.plants.motorcycle.plant import MujocoMotorcyclePlant
+
+    return type(plant) is MujocoMotorcyclePlant and bool(plant._kernels)
+
+
+def _kernel_steps(
+    run: _Run, bar: Any, dt: float, sens: Any, filt: Any, ctl: Any, pred: Any, rows: Any
+) -> Failure | None:
+    """The steps of `run_fused` on the compiled motorcycle plant: one kernel call each
+    (harness/plants/compiled/motorcycle_step.py); Python reads MuJoCo's contact list (its
+    length changes every step), the stop flag, and moves the progress bar."""
+    from unimoto.harness.loop import Failure
+    from unimoto.harness.plants.compiled import motorcycle_step as ms
+
+    plant: Any = run.setup.plant
+    d = plant.mjdata
+    view = ms.view_args(plant)
+    view[12][4] = max(1, round(dt / plant.timestep))  # physics steps per control period
+    spent, ts = np.zeros(3), np.zeros(2, dtype=np.int64)
+    stop, n_steps, t = run.stop, run.n_steps, rows[0]
+    run.arrays.t[:] = t
+    step = ms.control_step
+    failure: Failure | None = None
+    try:
+        for k in range(n_steps + 1):
+            stop_now = stop is not None and stop.signum is not None
+            last = stop_now or k == n_steps
+            # A contiguous copy: one layout, so one compiled signature, whatever ncon is.
+            geoms = np.ascontiguousarray(d.contact.geom)
+            status = step(k, last, k > 0, geoms, view, rows, sens, filt, ctl, pred, spent, ts)
+            run.count = k + 1
+            if status == ms.REFUSED:
+                raise Refused
+            if stop_now:
+                assert stop is not None
+                failure = Failure("interrupted", f"stopped by signal {stop.signum}", float(t[k]))
+                break
+            if last:
+                break
+            if bar is not None:
+                bar.update(1)
+    finally:
+        sp = view[14]  # the set-points the kernel integrated: the plant keeps them
+        plant._v_sp, plant._delta_sp, plant._r_roll = float(sp[0]), float(sp[1]), float(sp[2])
+        plant._fresh = plant._sat_fresh = False
+        plant._kinematics = None
+        for key, s in zip(("controller_s", "plant_s", "estimator_s"), spent, strict=True):
+            run.spent[key] += float(s)
     return failure
 
 

@@ -29,6 +29,8 @@ _UNSTABLE = (
     mujoco.mjtWarning.mjWARN_BADCTRL,
 )
 _UNSTABLE_AT = tuple((w, int(w)) for w in _UNSTABLE)
+# Their indices in MjData.warning (the compiled motorcycle step reads the counts there).
+UNSTABLE_INDICES = tuple(i for _, i in _UNSTABLE_AT)
 
 
 def _warn(message: str) -> None:

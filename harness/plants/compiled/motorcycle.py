@@ -96,9 +96,14 @@ def advance(
     dt: float,
     steps: int,
     act: np.ndarray,
+    force: FloatArray,
+    bounds: FloatArray,
+    saturated: np.ndarray,
 ) -> tuple[float, float, float]:
     """`steps` physics steps with the set-points integrated (act: drive, steer, rate
-    actuators); returns (v_sp, delta_sp, rolling radius) for the plant to keep."""
+    actuators); returns (v_sp, delta_sp, rolling radius) for the plant to keep, and fills
+    saturated (3,) with `ActuatorLimits.saturated` of the act actuators at the end
+    (force: MjData's actuator_force; bounds (4 x 3): force_lo, force_hi, ctrl_lo, ctrl_hi)."""
     R = xmat[frame]  # row-major 3 x 3: R[2, 1], R[2, 2] at 7, 8
     phi = arctan2(R[7], R[8])
     c, s = np.cos(phi), np.sin(phi)
@@ -111,4 +116,9 @@ def advance(
         ctrl[act[2]] = delta_dot  # steering rate [rad/s]
         mj_step(m_addr, d_addr)
     mj_kinematics(m_addr, d_addr)  # mj_step leaves xpos / xmat at its last step's start
+    for i in range(3):
+        f, c = force[act[i]], ctrl[act[i]]
+        saturated[i] = (
+            f <= bounds[0, i] or f >= bounds[1, i] or c <= bounds[2, i] or c >= bounds[3, i]
+        )
     return v_sp, delta_sp, r_roll

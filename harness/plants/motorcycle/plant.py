@@ -15,6 +15,7 @@ parameters, read off the nominal build) come before the plant object exists.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -158,6 +159,10 @@ class MujocoMotorcyclePlant:
         self._x_buf, self._vel_buf = np.empty(7), np.empty(2)
         self._fresh = False  # _x_buf / _vel_buf (and _phi, _finite) hold the present state
         self._phi, self._finite = 0.0, True
+        lim = self._limits  # the advance kernel's at-limit test: the same bounds
+        self._bounds = np.array([lim.force_lo, lim.force_hi, lim.ctrl_lo, lim.ctrl_hi])
+        self._sat = np.zeros(3, dtype=bool)
+        self._sat_fresh = False  # _sat holds the at-limit flags of the present state
         self.body_names: tuple[str, ...] = body_names(m)
         self.geoms: list[GeomVisual] = visual_geoms(m)
         self.reset(np.zeros(7), np.zeros(2))
@@ -221,7 +226,7 @@ class MujocoMotorcyclePlant:
         self._pitch0 = theta
         mujoco.mj_forward(m, d)
         self._kinematics = None
-        self._fresh = False
+        self._fresh = self._sat_fresh = False
         self._kernels = _kernels_enabled()
 
     def _set_frame_velocity(
@@ -277,14 +282,14 @@ class MujocoMotorcyclePlant:
         steps = max(1, round(duration / self.timestep))
         dt = m.opt.timestep
         self._kinematics = None
-        self._fresh = False
+        self._fresh = self._sat_fresh = False
         if self._kernels:
-            from unimoto.harness.plants.compiled import motorcycle as kernels
-
-            self._v_sp, self._delta_sp, self._r_roll = kernels.advance(
+            self._v_sp, self._delta_sp, self._r_roll = _plant_kernels().advance(
                 m._address, d._address, d.ctrl, d.xmat, self._parts.frame, self._r, self._w,
                 self._sink, self._v_sp, self._delta_sp, v_dot, delta_dot, dt, steps, self._acts,
+                d.actuator_force, self._bounds, self._sat,
             )  # fmt: skip
+            self._sat_fresh = True
             self._check_contacts()
             return
         self._update_rolling_radius()
@@ -356,10 +361,8 @@ class MujocoMotorcyclePlant:
     def _state_kernel(self) -> None:
         """_x_buf, _vel_buf from the compiled twin of state() and planar_velocity()."""
         if not self._fresh:
-            from unimoto.harness.plants.compiled import motorcycle as kernels
-
             d, parts = self.mjdata, self._parts
-            self._phi, self._finite = kernels.state(
+            self._phi, self._finite = _plant_kernels().state(
                 d.xpos, d.xmat, d.qvel, d.qpos, parts.frame, parts.rear, parts.dof_root,
                 parts.qpos["steer"], self._x_buf, self._vel_buf,
             )  # fmt: skip
@@ -414,13 +417,26 @@ class MujocoMotorcyclePlant:
     def at_limit(self) -> np.ndarray | None:
         """(v_dot, delta_dot): the drive servo, and either steering servo, at its force or
         control range at the end of the last advance."""
-        sat = self._limits.saturated(self.mjdata)
+        sat = self._sat if self._sat_fresh else self._limits.saturated(self.mjdata)
         return np.array([sat[0], sat[1] or sat[2]])
 
     def body_poses(self) -> tuple[FloatArray, FloatArray] | None:
         """World positions (nbody-1 x 3) and wxyz quaternions (nbody-1 x 4), world left out."""
         d = self.mjdata
         return np.array(d.xpos[1:]), np.array(d.xquat[1:])
+
+
+def _plant_kernels() -> Any:
+    """harness/plants/compiled/motorcycle.py, imported at first use (it imports numba)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from unimoto.harness.plants.compiled import motorcycle
+
+        _KERNELS = motorcycle
+    return _KERNELS
+
+
+_KERNELS: Any = None
 
 
 def _kernels_enabled() -> bool:
