@@ -231,7 +231,7 @@ def _kernel_plant(plant: Any) -> bool:
     """Whether `plant` is a MuJoCo motorcycle plant on its compiled path."""
     from unimoto.harness.plants.motorcycle.plant import MujocoMotorcyclePlant
 
-    return type(plant) is MujocoMotorcyclePlant and bool(plant._kernels)
+    return type(plant) is MujocoMotorcyclePlant and bool(plant.compiled)
 
 
 def _kernel_steps(

@@ -414,6 +414,8 @@ def simulate(
         run.unobservable = fast.unobservable
         failure = _stage_loop(run, progress)
     loop_wall = time.perf_counter() - wall0
+    if getattr(setup.plant, "compiled", False) is True:
+        parts = (*parts, "plant")
     singular = getattr(setup.controller, "singular_events", None)
     return LoopResult(
         arrays=run.finish(),

@@ -13,6 +13,7 @@ import pytest
 from unimoto.controllers.compiled import fused as kernel
 from unimoto.harness import compiled, fused
 from unimoto.harness.loop import StopFlag
+from unimoto.harness.plants.compiled import motorcycle_step
 from unimoto.harness.run import run
 from unimoto.harness.scenario import load_named
 
@@ -48,6 +49,16 @@ def test_warm_compiles_the_one_signature_the_runs_use() -> None:
         out = run(scenario=load_named(name, ["duration=1.0"]), out_dir=None)
         assert "loop" in out.metrics["compiled_parts"], name
     assert len(kernel.decide.signatures) == 1  # no compile inside a run
+    assert len(motorcycle_step.control_step.signatures) == 1
+
+
+def test_the_motorcycle_plant_runs_compiled_on_the_compiled_path_only(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    scn = load_named("motorcycle_lane_change", ["duration=0.5"])
+    assert "plant" in run(scenario=scn, out_dir=None).metrics["compiled_parts"]
+    monkeypatch.setenv(compiled.ENV, "0")
+    assert run(scenario=scn, out_dir=None).metrics["compiled_parts"] == []
 
 
 def test_a_failing_run_is_decided_by_the_stage_loop() -> None:

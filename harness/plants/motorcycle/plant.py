@@ -167,6 +167,11 @@ class MujocoMotorcyclePlant:
         self.geoms: list[GeomVisual] = visual_geoms(m)
         self.reset(np.zeros(7), np.zeros(2))
 
+    @property
+    def compiled(self) -> bool:
+        """Whether state() and advance() run their compiled twins (set at reset())."""
+        return self._kernels
+
     # -- Plant protocol
 
     @property
