@@ -94,9 +94,8 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
     # The reference rows the stage loop looks up at each step.
     ref = run.ref
     lead = ctrl.feedforward_lead if ctrl.feedforward else 0.0
-    x_ref = np.array([ref.state(k * dt) for k in range(N)])
-    u_ref = np.array([ref.input(k * dt) for k in range(N)])
-    u_ff = u_ref if lead == 0.0 else np.array([ref.input(k * dt + lead) for k in range(N)])
+    x_ref, u_ref = ref.rows(t)
+    u_ff = u_ref if lead == 0.0 else ref.rows(t + lead)[1]
     a.x_ref[:] = x_ref
     a.u_ref[:] = u_ref
     # The noise, drawn as the stage loop draws it: one row per step from each generator.

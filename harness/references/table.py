@@ -47,6 +47,19 @@ class TabulatedReference:
             return j
         return None
 
+    def rows(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(states (N x n), inputs (N x m)) at the times t (N,): `state` and `input` of
+        each time, the table's rows looked up at once where t is on the grid."""
+        t = np.asarray(t, dtype=np.float64)
+        j = np.round(t / self._h).astype(np.int64)  # round half to even, as round()
+        on = (j >= 0) & (j < len(self._x))
+        on &= np.abs(j * self._h - t) <= 1e-9 * np.maximum(1.0, np.abs(t))
+        jj = np.where(on, j, 0)
+        xs, us = self._x[jj], self._u[jj]
+        for i in np.flatnonzero(~on):  # off the grid: the wrapped reference
+            xs[i], us[i] = self._ref.state(float(t[i])), self._ref.input(float(t[i]))
+        return xs, us
+
     def state(self, t: float) -> FloatArray:
         j = self._index(t)
         return self._ref.state(t) if j is None else self._x[j].copy()
