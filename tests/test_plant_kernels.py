@@ -57,10 +57,13 @@ def test_state_and_advance_kernels_match_the_python_plant(
     compiled.warm()
     fast, ref = _plant(True, monkeypatch), _plant(False, monkeypatch)
     rng = np.random.default_rng(11)
+    limited = 0
     for k in range(100):
         np.testing.assert_array_equal(fast.state(), ref.state(), err_msg=f"state at {k}")
         np.testing.assert_array_equal(fast.planar_velocity(), ref.planar_velocity())
         u = rng.normal(0.0, [0.3, 0.2])
+        if k % 10 == 9:
+            u[0] = 60.0  # a drive torque past its force range
         fast.advance(u, 0.01)
         ref.advance(u, 0.01)
         for name in ("qpos", "qvel", "ctrl", "xpos", "xmat", "act"):
@@ -68,12 +71,14 @@ def test_state_and_advance_kernels_match_the_python_plant(
             np.testing.assert_array_equal(a, b, err_msg=f"{name} at step {k}")
         assert fast._r_roll == ref._r_roll and fast._v_sp == ref._v_sp
         assert fast.failure() == ref.failure()
+        np.testing.assert_array_equal(fast.at_limit(), ref.at_limit())  # type: ignore[arg-type]
+        limited += int(ref.at_limit().any())  # type: ignore[union-attr]
         np.testing.assert_array_equal(fast.measured_input(), ref.measured_input())
+    assert limited >= 5  # the at-limit flags were compared where they are set
     # A roll past the limit and a non-finite state: the same verdicts, the same words.
     for plant in (fast, ref):
         plant.reset(np.array([0.0, 0.0, 0.0, 1.2, 0.0, 5.0, 0.0]), np.array([0.0, 0.0]))
     assert fast.failure() == ref.failure() and ref.failure() is not None
     for plant in (fast, ref):
-        plant.mjdata.qvel[3] = np.nan  # outside the plant's own steps: drop its caches
-        plant._fresh, plant._kinematics = False, None
+        plant.mjdata.qvel[3] = np.nan
     assert fast.failure() == ref.failure() and ref.failure().status == "diverged"  # type: ignore[union-attr]

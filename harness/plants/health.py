@@ -42,13 +42,9 @@ def route_warnings() -> None:
     mujoco.set_mju_user_warning(_warn)
 
 
-def instability(d: mujoco.MjData, *, finite: bool | None = None) -> PlantFailure | None:
-    """Why the simulation in `d` cannot be trusted since its last reset, or None.
-
-    finite: whether qpos and qvel are finite, when the caller has tested it already."""
-    if finite is None:
-        finite = bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all())
-    if not finite:
+def instability(d: mujoco.MjData) -> PlantFailure | None:
+    """Why the simulation in `d` cannot be trusted since its last reset, or None."""
+    if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
         return PlantFailure("diverged", "state is not finite")
     counts = d.warning.number  # every warning's count, in one read
     for w, i in _UNSTABLE_AT:

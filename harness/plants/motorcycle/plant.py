@@ -157,8 +157,7 @@ class MujocoMotorcyclePlant:
         self._kernels = False
         self._acts = np.array([parts.act_drive, parts.act_steer, parts.act_rate], dtype=np.int64)
         self._x_buf, self._vel_buf = np.empty(7), np.empty(2)
-        self._fresh = False  # _x_buf / _vel_buf (and _phi, _finite) hold the present state
-        self._phi, self._finite = 0.0, True
+        self._fresh = False  # _x_buf / _vel_buf hold the present state
         lim = self._limits  # the advance kernel's at-limit test: the same bounds
         self._bounds = np.array([lim.force_lo, lim.force_hi, lim.ctrl_lo, lim.ctrl_hi])
         self._sat = np.zeros(3, dtype=bool)
@@ -367,7 +366,7 @@ class MujocoMotorcyclePlant:
         """_x_buf, _vel_buf from the compiled twin of state() and planar_velocity()."""
         if not self._fresh:
             d, parts = self.mjdata, self._parts
-            self._phi, self._finite = _plant_kernels().state(
+            _plant_kernels().state(
                 d.xpos, d.xmat, d.qvel, d.qpos, parts.frame, parts.rear, parts.dof_root,
                 parts.qpos["steer"], self._x_buf, self._vel_buf,
             )  # fmt: skip
@@ -406,15 +405,12 @@ class MujocoMotorcyclePlant:
         """None while the bike is up, else why not: NaN, a non-tyre ground contact (latched
         since reset), or |roll| > 1 rad."""
         d = self.mjdata
-        if self._kernels:  # the state kernel's finite test and roll: the same numbers
-            self._state_kernel()
-            unstable, phi = instability(d, finite=self._finite), self._phi
-        else:
-            unstable, phi = instability(d), roll(d.xmat[self._parts.frame].reshape(3, 3))
+        unstable = instability(d)
         if unstable is not None:
             return unstable
         if self._touch is not None:
             return PlantFailure("fell", f"{self._touch} touched the ground")
+        phi = roll(d.xmat[self._parts.frame].reshape(3, 3))
         if abs(phi) > ROLL_LIMIT_RAD:
             return PlantFailure("fell", f"roll {phi:+.2f} rad exceeds 1 rad")
         return None
