@@ -10,13 +10,15 @@
 - the peak resident memory of a 60 s motorcycle run and the start-up the compiled kernels
   add with a warm disk cache (fresh child processes).
 
-The compiled run and the replay are each timed REPEATS times and the fastest kept.
+The compiled run and the replay are each timed REPEATS times, each sweep SWEEP_REPEATS
+times, and the fastest kept.
 Figures are ratios of times taken in the same run of the benchmark, so they mean
 something on a shared, noisy machine; absolute seconds are printed for context.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -35,6 +37,8 @@ from unimoto.harness.scenario import Scenario, validate
 # Timed repeats of the compiled run and of the replay; each figure is the fastest (timeit's
 # rule: a shared machine only adds time).
 REPEATS = 3
+# Repeats of each sweep (a fresh process of 8-20 s each).
+SWEEP_REPEATS = 2
 
 # The shipped scenarios the issue names: what users run.
 VEHICLES = {"motorcycle": "motorcycle_lane_change", "unicycle": "unicycle_circle"}
@@ -135,7 +139,8 @@ def bench_vehicle(vehicle: str, out_dir: Path) -> dict[str, Any]:
 def bench_sweep(out_dir: Path, *, cells: int = 16) -> dict[str, Any]:
     """A sweep of `cells` motorcycle runs: --jobs 2 compiled, --jobs 2 reference, --jobs 1
     compiled, each a fresh `unimoto sweep` process as a user runs it (imports, workers'
-    start, MJCF compile and the kernels' cache load are part of what is timed)."""
+    start, MJCF compile and the kernels' cache load are part of what is timed), each the
+    fastest of SWEEP_REPEATS interleaved repeats."""
     tree = _tree(VEHICLES["motorcycle"])
     tree["name"] = "bench_sweep"
     scn_path = out_dir / "bench_sweep.yaml"
@@ -143,21 +148,20 @@ def bench_sweep(out_dir: Path, *, cells: int = 16) -> dict[str, Any]:
     grid = "plant.mass_scale=" + ",".join(f"{1.0 + 0.02 * k:.2f}" for k in range(cells))
     times: dict[str, float] = {}
     tables: dict[str, str] = {}
-    for label, jobs, flag in (
-        ("compiled_j2", 2, "1"),
-        ("reference_j2", 2, "0"),
-        ("compiled_j1", 1, "1"),
-    ):
-        sweep_out = out_dir / f"sweep_{label}"
-        t0 = time.perf_counter()
-        proc = _cli(
-            ["sweep", str(scn_path), "--grid", grid, "--jobs", str(jobs), "--out", str(sweep_out)],
-            {compiled.ENV: flag},
-        )
-        times[label] = time.perf_counter() - t0
-        if proc.returncode != 0:
-            raise RuntimeError(f"sweep {label} failed: {proc.stderr.strip()[-300:]}")
-        tables[label] = (sweep_out / "sweep_bench_sweep.csv").read_text()
+    configs = (("compiled_j2", 2, "1"), ("reference_j2", 2, "0"), ("compiled_j1", 1, "1"))
+    for _ in range(SWEEP_REPEATS):  # interleaved, each figure the fastest of its repeats
+        for label, jobs, flag in configs:
+            sweep_out = out_dir / f"sweep_{label}"
+            t0 = time.perf_counter()
+            proc = _cli(
+                ["sweep", str(scn_path), "--grid", grid, "--jobs", str(jobs), "--out",
+                 str(sweep_out)],
+                {compiled.ENV: flag},
+            )  # fmt: skip
+            times[label] = min(times.get(label, math.inf), time.perf_counter() - t0)
+            if proc.returncode != 0:
+                raise RuntimeError(f"sweep {label} failed: {proc.stderr.strip()[-300:]}")
+            tables[label] = (sweep_out / "sweep_bench_sweep.csv").read_text()
     return {
         "sweep_cells": cells,
         "sweep_compiled_j2_s": times["compiled_j2"],
