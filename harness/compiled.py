@@ -8,9 +8,11 @@ UNIMOTO_COMPILED=1 in the environment runs them, UNIMOTO_COMPILED=0 the referenc
 runs its Python code either way; the metrics say which parts ran compiled.
 
 numba compiles a kernel at its first call and keeps it on disk (models/compiled/jit.py says
-where). `warm()` makes those first calls with the argument types the loop uses, so a run, or
-a pool of forked sweep workers, never compiles in the middle of a loop: the first process
-prints one line on stderr while it compiles; later ones load the cache.
+where). `warm()` tests the cache; when it is cold it compiles every kernel, with the
+argument types the loops use, printing one line on stderr, so no run nor forked sweep
+worker compiles in the middle of a loop. With a warm cache `apply` loads only the kernels
+of the path a run takes (`load`, by group: the stage loop's, the fused loop's, the
+compiled motorcycle plant's), before its loop starts.
 """
 
 from __future__ import annotations
@@ -47,9 +49,12 @@ def warm_seconds() -> float | None:
 
 
 def warm() -> float:
-    """Compile or load every kernel the loop calls; returns the seconds it took.
+    """Compile the kernels if the disk cache lacks them; returns the seconds it took.
 
-    The first call of a process does the work; later calls return at once.
+    The first call of a process does the work; later calls return at once. With a warm
+    cache it loads one kernel (the test of the cache) and leaves the rest to `load`, which
+    `apply` calls for the kernels a run takes; with a cold one it compiles all of them, so
+    that no later process, nor a forked worker, compiles inside a run.
     """
     global _warm_s
     if _warm_s is not None:
@@ -68,15 +73,44 @@ def warm() -> float:
             file=sys.stderr,
             flush=True,
         )
-    _call_all()
+        for group in GROUPS:
+            load(group)
     _warm_s = time.perf_counter() - t0
     if cold:
         print(f" done in {_warm_s:.1f} s", file=sys.stderr, flush=True)
     return _warm_s
 
 
-def _call_all() -> None:
-    """One call of each kernel with the loop's argument types."""
+# The kernels by the loop that calls them: the stage loop's, the fused loop's, and the
+# compiled motorcycle plant's (its whole fused step included).
+GROUPS = ("stage", "fused", "motorcycle")
+_loaded: set[str] = set()
+
+
+def load(group: str) -> None:
+    """Compile or load (from the disk cache) the kernels of `group` (GROUPS), once a process."""
+    if group in _loaded:
+        return
+    {"stage": _call_stage, "fused": _call_fused, "motorcycle": _call_plants}[group]()
+    _loaded.add(group)
+
+
+def _groups(setup: Setup) -> tuple[str, ...]:
+    """The kernel groups a run of the compiled `setup` calls (a run the fused loop refuses
+    loads the stage loop's at their first call, from the cache)."""
+    from unimoto.harness import fused
+    from unimoto.harness.plants.motorcycle.plant import MujocoMotorcyclePlant
+
+    plant = ("motorcycle",) if type(setup.plant) is MujocoMotorcyclePlant else ()
+    if not fused.eligible(setup):
+        return ("stage", *plant)
+    sensors = setup.sensors
+    odometry = setup.estimator is not None and sensors is not None and len(sensors.inputs.idx)
+    return (*plant, "fused") if (odometry or not plant) else plant
+
+
+def _call_stage() -> None:
+    """One call of each stage-loop kernel with the loop's argument types."""
     from unimoto.controllers.compiled import flatness, hinf
     from unimoto.controllers.compiled import riccati as cr
     from unimoto.estimators.compiled import ekf, hinf_kf, observability
@@ -103,8 +137,6 @@ def _call_all() -> None:
     observability.unobservable_at(vehicles.MOTORCYCLE, prm, x, u, np.eye(7)[:2], 1e-9)
     v2 = np.zeros(2)
     flatness.step(x[:3].copy(), v2, False, v2, v2, v2, 1.0, 6.0, 5.0, 0.01, 0.1)
-    _call_fused(prm, mask, x, u, Q)
-    _call_plants()
 
 
 def _call_plants() -> None:
@@ -126,14 +158,22 @@ def _call_plants() -> None:
     )  # fmt: skip
 
 
-def _call_fused(
-    prm: FloatArray, mask: np.ndarray, x: FloatArray, u: FloatArray, Q: FloatArray
-) -> None:
-    """One call of the fused step (harness/fused.py's argument types); its position error
-    check returns at once, so the arrays' contents do not matter."""
+def _call_fused() -> None:
+    """One call of the fused step (harness/fused.py's argument types; its position error
+    check returns at once, so the arrays' contents do not matter) and of the filters'
+    predictions it is paired with."""
     from unimoto.controllers.compiled import fused
     from unimoto.controllers.compiled import riccati as cr
+    from unimoto.estimators.compiled import ekf, hinf_kf
     from unimoto.models.compiled import vehicles
+
+    prm = np.array([1.4, 0.6, 0.55, 9.81, 0.0, 0.0])
+    x = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 4.0, 0.0])
+    u = np.array([0.0, 0.01])
+    mask = vehicles.angle_flags(vehicles.MOTORCYCLE)
+    Q = np.eye(7)
+    ekf.predict(vehicles.MOTORCYCLE, prm, mask, x, Q, u, 0.01, Q, 0.01)
+    hinf_kf.predict(vehicles.MOTORCYCLE, prm, mask, x, Q, u, 0.01, Q, 0.01)
 
     n, m = len(x), len(u)
     i = np.zeros(2, dtype=np.int64)
@@ -231,6 +271,8 @@ def apply(setup: Setup) -> CompiledSetup:
         controller=setup.controller if controller is None else controller,  # type: ignore[arg-type]
         estimator=setup.estimator if estimator is None else estimator,  # type: ignore[arg-type]
     )
+    for group in _groups(new):
+        load(group)
     return CompiledSetup(new, tuple(parts), unobservable)
 
 

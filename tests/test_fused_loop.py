@@ -42,14 +42,27 @@ def _compiled(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(compiled.ENV, "1")
 
 
-def test_warm_compiles_the_one_signature_the_runs_use() -> None:
-    compiled.warm()
+def test_the_loaded_kernels_have_the_one_signature_the_runs_use() -> None:
+    for group in compiled.GROUPS:
+        compiled.load(group)
     assert len(kernel.decide.signatures) == 1
+    assert len(motorcycle_step.control_step.signatures) == 1
     for name in ("unicycle_circle", "motorcycle_lane_change", "unicycle_hinf_hinfkf"):
         out = run(scenario=load_named(name, ["duration=1.0"]), out_dir=None)
         assert "loop" in out.metrics["compiled_parts"], name
     assert len(kernel.decide.signatures) == 1  # no compile inside a run
     assert len(motorcycle_step.control_step.signatures) == 1
+
+
+def test_apply_loads_the_kernels_of_the_path_a_run_takes() -> None:
+    from unimoto.harness.build import build
+
+    motorcycle = build(load_named("motorcycle_lane_change"), None)
+    flat = build(load_named("unicycle_flat_circle_ekf"), None)
+    unicycle = build(load_named("unicycle_circle"), None)
+    assert compiled._groups(compiled.apply(motorcycle).setup) == ("motorcycle",)
+    assert compiled._groups(compiled.apply(flat).setup) == ("stage",)
+    assert compiled._groups(compiled.apply(unicycle).setup) == ("fused",)
 
 
 def test_the_motorcycle_plant_runs_compiled_on_the_compiled_path_only(

@@ -5,9 +5,9 @@ Rerun and SciPy: the parent imports the harness once and the workers are forked
 from it, so they start with everything loaded. Forking is only safe from a
 single-threaded process; when the parent already runs threads (a progress bar's
 monitor, Ray), the workers come from a fork server that preloads the same modules.
-The compiled kernels (harness/compiled.py) are compiled or loaded from the disk cache in the
-parent before the fork, so forked workers start with them in memory; a fork server's
-workers load them from the disk cache the parent filled.
+The compiled kernels (harness/compiled.py) are compiled in the parent before the fork when
+the disk cache lacks them; each worker then loads, from that cache, the kernels of the
+runs it is given, before each run's loop starts.
 Each worker process owns a PlantCache and keeps its compiled MuJoCo plants in it between
 runs (`worker_plants`); a run in the parent process uses the cache its caller holds.
 """

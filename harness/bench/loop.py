@@ -216,12 +216,18 @@ def bench_memory(out_dir: Path) -> dict[str, float]:
 
 
 def bench_warm_start() -> dict[str, float]:
-    """Seconds a fresh process spends loading the compiled kernels from a warm disk cache
-    (`compiled.warm()` after the harness is imported: numba's import included)."""
+    """Seconds a fresh process spends on the compiled path before the 30 s motorcycle lane
+    change's loop can start, with a warm disk cache: `compiled.apply` of its built setup
+    (numba's import, the cache test, loading the kernels the run calls), the harness
+    imported and the setup built beforehand."""
     compiled.warm()  # the cache is warm from here on
+    for group in compiled.GROUPS:
+        compiled.load(group)
     code = (
-        "import time; import unimoto.harness.run; from unimoto.harness import compiled; "
-        "t = time.perf_counter(); compiled.warm(); print('WARM_S', time.perf_counter() - t)"
+        "import time; import unimoto.harness.run; from unimoto.harness import compiled, shipped; "
+        "from unimoto.harness.build import build; from unimoto.harness.scenario import load_named; "
+        f"setup = build(load_named('{VEHICLES['motorcycle']}'), None); "
+        "t = time.perf_counter(); compiled.apply(setup); print('WARM_S', time.perf_counter() - t)"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     line = [ln for ln in proc.stdout.splitlines() if ln.startswith("WARM_S")]
