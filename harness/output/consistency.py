@@ -48,8 +48,11 @@ def chi2_ppf(q: float, dof: FloatArray) -> FloatArray:
     """F^-1(q) of chi-square with `dof` degrees of freedom (nan where dof <= 0): scipy's
     `stats.chi2.ppf`, 2 gammaincinv(dof / 2, q), without importing scipy.stats (18 MB
     and 0.3 s a process)."""
+    d = np.asarray(dof, dtype=np.float64)
+    values, where = np.unique(d, return_inverse=True)  # a run has a few distinct dofs
     with np.errstate(invalid="ignore"):
-        return np.asarray(np.where(dof > 0.0, 2.0 * gammaincinv(dof / 2.0, q), np.nan))
+        out = np.where(values > 0.0, 2.0 * gammaincinv(values / 2.0, q), np.nan)
+    return np.asarray(out[where].reshape(d.shape))
 
 
 def binomial_halfwidth(p: float, n: int, *, z: float = 4.0) -> float:
