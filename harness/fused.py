@@ -81,7 +81,6 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
     from unimoto.controllers.compiled import riccati as cr
     from unimoto.controllers.compiled.hinf import POLICY
     from unimoto.estimators.ekf import meas_noise
-    from unimoto.harness.loop import DIVERGED_POSITION_M, Failure
     from unimoto.models.errors import EstimatorError
 
     setup, a, n_steps, dt = run.setup, run.arrays, run.n_steps, run.dt
@@ -116,7 +115,6 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
         rows = (a.x_hat, a.P_hat, a.x_prior, a.P_prior, a.z_meas, a.vel_hat)
         Q_pred = est._inputs.Q(float(dt))  # type: ignore[union-attr]
         max_step = float(est.max_step)  # type: ignore[union-attr]
-        predict = fused_predict(kind)
         odometry = len(sensors.inputs.idx) > 0
     else:
         noise = np.zeros((n_steps, 0))
@@ -143,28 +141,50 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
     lo, hi = np.ascontiguousarray(ctrl._lo, f64), np.ascontiguousarray(ctrl._hi, f64)
     ff = bool(ctrl.feedforward)
     assert a.P_ctrl is not None and a.A_lin is not None and a.B_lin is not None
+    # The arguments of a step, packed as the motorcycle kernel takes them.
+    ctl_args = (code, prm, angles, ff, Q, r, rho, policy, margin, lo, hi, cr.RULES, P_prev,
+                u_prev, cstate, *rows, a.rho_used, a.feasible, a.P_ctrl, a.A_lin, a.B_lin, a.u,
+                a.solve_us)  # fmt: skip
+    filt = (kind, fx, fP, R_all, theta, W, C_obs, obs_counts)
+    pred = (kind, Q_pred if kind else np.zeros((n, n)), max_step if kind else 0.0, dt)
+    sens = (s_idx, s_std, s_every, s_angle)
+    noisy = u_noise is not None
+    steps = (t, a.x, a.vel, a.body_pos, a.body_quat, a.at_limit, x_ref, u_ff, noise,
+             u_noise if noisy else np.zeros((n_steps, m)), noisy)  # fmt: skip
+    whole = a.body_pos is not None and a.at_limit is not None and not odometry
+    take = _kernel_steps if whole and _kernel_plant(plant) else _python_steps
+    failure = take(run, bar, sens, filt, ctl_args, pred, steps)
+    run.u_prev = u_prev
+    if kind != fused.NO_FILTER:
+        run.obs.rank_min = int(obs_counts[n])
+        run.obs.checks = run.count - 1
+        run.obs.steps = {
+            nm: int(c) for nm, c in zip(model.state_names, obs_counts[:n], strict=True) if c
+        }
+        _store_filter(est, fx, fP)
+    return failure
+
+
+def _python_steps(
+    run: _Run, bar: Any, sens: Any, filt: Any, ctl: Any, pred: Any, steps: Any
+) -> Failure | None:
+    """The steps of `run_fused` with the plant in Python: per step, the plant's state and
+    checks, the fused kernel, the plant's advance, the filter's prediction (with the input
+    the sensors report, odometry included)."""
+    from unimoto.controllers.compiled import fused
+    from unimoto.harness.loop import DIVERGED_POSITION_M, Failure
+
+    plant, sensors, a = run.setup.plant, run.setup.sensors, run.arrays
+    n_steps, spent, stop, clock = run.n_steps, run.spent, run.stop, time.perf_counter
+    t, _, _, _, _, at_limit, x_ref, u_ff, noise, u_noise, noisy = steps
+    kind, fx, fP, R_all, theta, W, C_obs, obs_counts = filt
+    code, prm, angles = ctl[0], ctl[1], ctl[2]
+    _, Q_pred, max_step, dt = pred
+    predict = fused_predict(kind) if kind != fused.NO_FILTER else None
+    odometry = sensors is not None and len(sensors.inputs.idx) > 0
     poses = a.body_pos is not None and a.body_quat is not None
-    spent = run.spent
-    stop = run.stop
-    at_limit = a.at_limit
-    clock = time.perf_counter
-    decide = fused.decide
-    failure: Failure | None = None
-    if kind != fused.NO_FILTER and odometry:
-        pass  # the filter predicts with what the sensors report: the Python steps below
-    elif _kernel_plant(plant) and poses and at_limit is not None:
-        ctl_args = (code, prm, angles, ff, Q, r, rho, policy, margin, lo, hi, cr.RULES, P_prev,
-                    u_prev, cstate, *rows, a.rho_used, a.feasible, a.P_ctrl, a.A_lin, a.B_lin,
-                    a.u, a.solve_us)  # fmt: skip
-        filt = (kind, fx, fP, R_all, theta, W, C_obs, obs_counts)
-        pred = (kind, Q_pred if kind else np.zeros((n, n)), max_step if kind else 0.0, dt)
-        sens = (s_idx, s_std, s_every, s_angle)
-        noisy = u_noise is not None
-        rows_run = (t, a.x, a.vel, a.body_pos, a.body_quat, at_limit, x_ref, u_ff, noise,
-                    u_noise if noisy else np.zeros((n_steps, m)), noisy)  # fmt: skip
-        failure = _kernel_steps(run, bar, dt, sens, filt, ctl_args, pred, rows_run)
-        N = 0  # the steps are done
-    for k in range(N):
+    decide, tail = fused.decide, ctl[3:-1]  # the controller's arguments after u_ff
+    for k in range(n_steps + 1):
         xk = np.ascontiguousarray(plant.state(), dtype=np.float64)
         a.t[k] = t[k]
         a.x[k] = xk
@@ -179,51 +199,40 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
             # position error below the bound (checked here, as the kernel does).
             if not np.hypot(*(xk[:2] - x_ref[k][:2])) < DIVERGED_POSITION_M:
                 raise Refused
-            failure = Failure("interrupted", f"stopped by signal {stop.signum}", float(t[k]))
-            break
+            return Failure("interrupted", f"stopped by signal {stop.signum}", float(t[k]))
         if k == n_steps:
             break
         c0 = clock()
         status = _decide(
-                decide, k, xk, code, prm, angles, kind, fx, fP, s_idx, s_std, s_every, s_angle,
-                noise[k], R_all, theta, W, C_obs, obs_counts, x_ref[k], u_ff[k], ff, Q, r, rho,
-                policy, margin, lo, hi, cr.RULES, P_prev, u_prev, cstate, *rows, a.rho_used,
-                a.feasible, a.P_ctrl, a.A_lin, a.B_lin, a.u, DIVERGED_POSITION_M,
-            )  # fmt: skip
+            decide, k, xk, code, prm, angles, kind, fx, fP, *sens, noise[k], R_all, theta, W, C_obs,
+            obs_counts, x_ref[k], u_ff[k], *tail, DIVERGED_POSITION_M,
+        )  # fmt: skip
         c1 = clock()
         if status != fused.DECIDED:
             raise Refused
         a.solve_us[k] = (c1 - c0) * 1e6
         spent["controller_s"] += c1 - c0
         u = a.u[k]
-        u_applied = u if u_noise is None else u + u_noise[k]
-        plant.advance(u_applied, dt)
+        plant.advance(u + u_noise[k] if noisy else u, dt)
         c2 = clock()
         spent["plant_s"] += c2 - c1
         if at_limit is not None:
             lim = plant.at_limit()
             if lim is not None:
                 at_limit[k] = lim
-        if kind != fused.NO_FILTER:
+        if predict is not None:
             assert sensors is not None
             u_pred = u
             if odometry:
                 u_pred = sensors.input_for_prediction(
                     u, plant.measured_input(), k, run.rng_odometry
                 )
-            fx, fP = predict(code, prm, angles, fx, fP, u_pred, dt, Q_pred, max_step)
+            xn, Pn = predict(code, prm, angles, fx, fP, u_pred, dt, Q_pred, max_step)
+            fx[:], fP[:, :] = xn, Pn
             spent["estimator_s"] += clock() - c2
         if bar is not None:
             bar.update(1)
-    run.u_prev = u_prev
-    if kind != fused.NO_FILTER:
-        run.obs.rank_min = int(obs_counts[n])
-        run.obs.checks = run.count - 1
-        run.obs.steps = {
-            nm: int(c) for nm, c in zip(model.state_names, obs_counts[:n], strict=True) if c
-        }
-        _store_filter(est, fx, fP)
-    return failure
+    return None
 
 
 def _kernel_plant(plant: Any) -> bool:
@@ -234,7 +243,7 @@ def _kernel_plant(plant: Any) -> bool:
 
 
 def _kernel_steps(
-    run: _Run, bar: Any, dt: float, sens: Any, filt: Any, ctl: Any, pred: Any, rows: Any
+    run: _Run, bar: Any, sens: Any, filt: Any, ctl: Any, pred: Any, rows: Any
 ) -> Failure | None:
     """The steps of `run_fused` on the compiled motorcycle plant: one kernel call each
     (harness/plants/compiled/motorcycle_step.py); Python reads MuJoCo's contact list (its
@@ -245,7 +254,7 @@ def _kernel_steps(
     plant: Any = run.setup.plant
     d = plant.mjdata
     view = ms.view_args(plant)
-    view[12][4] = max(1, round(dt / plant.timestep))  # physics steps per control period
+    view[12][4] = max(1, round(run.dt / plant.timestep))  # physics steps per control period
     spent, ts = np.zeros(3), np.zeros(2, dtype=np.int64)
     stop, n_steps, t = run.stop, run.n_steps, rows[0]
     run.arrays.t[:] = t
@@ -280,11 +289,11 @@ def _kernel_steps(
 
 
 def _decide(decide: Any, *args: Any) -> int:
-    """The kernel's verdict; an exception inside it (a singular matrix) is a refusal."""
+    """The fused kernel's verdict; an exception inside it (a singular matrix) is a refusal."""
     try:
         return int(decide(*args))
     except Exception:  # noqa: BLE001  (the stage loop gives it its status and message)
-        return 1
+        return 1  # controllers/compiled/fused.py's REFUSED
 
 
 def fused_predict(kind: int) -> Any:
