@@ -253,8 +253,7 @@ def _kernel_steps(
 
     plant: Any = run.setup.plant
     d = plant.mjdata
-    view = ms.view_args(plant)
-    view[12][4] = max(1, round(run.dt / plant.timestep))  # physics steps per control period
+    view = ms.view_args(plant, max(1, round(run.dt / plant.timestep)))
     spent, ts = np.zeros(3), np.zeros(2, dtype=np.int64)
     stop, n_steps, t = run.stop, run.n_steps, rows[0]
     run.arrays.t[:] = t

@@ -136,9 +136,10 @@ def control_step(
     return DECIDED
 
 
-def view_args(plant: Any) -> tuple[Any, ...]:
-    """The plant tuple of `control_step` for a reset MuJoCo motorcycle plant (views of its
-    MjData, its indices and constants, its set-point state, its scratch buffers)."""
+def view_args(plant: Any, steps: int) -> tuple[Any, ...]:
+    """The plant tuple of `control_step` for a reset MuJoCo motorcycle plant taking `steps`
+    physics steps a control period (views of its MjData, its indices and constants, its
+    set-point state, its scratch buffers)."""
     import time
 
     from unimoto.harness.loop import DIVERGED_POSITION_M
@@ -146,7 +147,6 @@ def view_args(plant: Any) -> tuple[Any, ...]:
     from unimoto.harness.plants.health import UNSTABLE_INDICES
 
     m, d, parts = plant.mjmodel, plant.mjdata, plant._parts
-    steps = 0  # set by the caller for its control period
     ints = np.array(
         [parts.frame, parts.rear, parts.dof_root, parts.qpos["steer"], steps,
          time.CLOCK_MONOTONIC], dtype=np.int64,
