@@ -2,11 +2,13 @@
 
 When the controller is the built-in H-infinity or LQR one and the estimator none, the EKF
 or the H-infinity Kalman filter (their compiled twins, harness/compiled.py), everything
-between two plant advances is one kernel call (controllers/compiled/fused.py). What stays
-in Python per step is the plant (reading its state, advancing it) and the filter's
-prediction with the input its sensors report. The noise of the sensors and of the inputs
-is drawn beforehand from the same generators, in the same order (a generator's draws do not
-depend on how they are grouped), so the run's arrays equal the stage loop's bit for bit.
+between two plant advances is one kernel call (controllers/compiled/fused.py); Python
+reads and advances the plant and runs the filter's prediction (`_python_steps`). On the
+compiled MuJoCo motorcycle plant the whole control step, plant and prediction included, is
+one kernel (harness/plants/compiled/motorcycle_step.py, `_kernel_steps`). The noise of
+the sensors and of the inputs is drawn beforehand from the same generators, in the same
+order (a generator's draws do not depend on how they are grouped), so the run's arrays
+equal the stage loop's bit for bit.
 
 The fused loop decides only the runs that reach their duration or are stopped by a
 signal. At the first step it does not decide (a plant failure, a step the kernel refuses)
@@ -122,6 +124,7 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
         s_idx = s_every = np.zeros(0, dtype=np.int64)
         s_angle, s_std = np.zeros(0, dtype=bool), np.zeros(0)
         theta, W, C_obs = 0.0, np.zeros((n, n)), np.zeros((0, n))
+        Q_pred, max_step = np.zeros((n, n)), 0.0  # no prediction without a filter
         rows = (np.zeros((0, n)), np.zeros((0, n, n)), np.zeros((0, n)), np.zeros((0, n, n)),
                 np.zeros((0, n)), np.zeros((0, 2)))  # fmt: skip
         odometry = False
@@ -146,7 +149,7 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
                 u_prev, cstate, *rows, a.rho_used, a.feasible, a.P_ctrl, a.A_lin, a.B_lin, a.u,
                 a.solve_us)  # fmt: skip
     filt = (kind, fx, fP, R_all, theta, W, C_obs, obs_counts)
-    pred = (kind, Q_pred if kind else np.zeros((n, n)), max_step if kind else 0.0, dt)
+    pred = (kind, Q_pred, max_step, dt)
     sens = (s_idx, s_std, s_every, s_angle)
     noisy = u_noise is not None
     steps = (t, a.x, a.vel, a.body_pos, a.body_quat, a.at_limit, x_ref, u_ff, noise,
