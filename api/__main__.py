@@ -1,7 +1,5 @@
 """`python -m unimoto` is the `unimoto` command."""
 
-import sys
+from unimoto.harness.cli import command
 
-from unimoto.harness.cli import main
-
-sys.exit(main())
+command()

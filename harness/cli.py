@@ -8,8 +8,10 @@ field, no traceback, no output files); 128 + signal when interrupted.
 from __future__ import annotations
 
 import argparse
+import atexit
 import os
 import sys
+import threading
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -17,6 +19,10 @@ from typing import Any, NoReturn
 # they fight the sweep's worker processes for the cores. Set before numpy loads.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+# The harness never renders with MuJoCo (Rerun shows the runs): without this, importing
+# mujoco loads its GLFW window backend (about 70 ms of every command). Set MUJOCO_GL to a
+# backend (egl, osmesa, glfw) before running the command to have one, for a plugin.
+os.environ.setdefault("MUJOCO_GL", "disable")
 
 from unimoto.models.errors import ScenarioError, UnimotoError  # noqa: E402
 
@@ -204,9 +210,14 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from unimoto.harness.bench.report import main as bench_main
 
-    return bench_main(
-        out=Path(args.out) if args.out else None, quick=args.quick, riccati_only=args.riccati
-    )
+    out = Path(args.out) if args.out else None
+    if out is not None:  # checked before minutes of measuring, not after them
+        from unimoto.harness.output.atomic import check_out_dir
+
+        if out.is_dir():
+            raise ScenarioError(f"--out {out}: is a folder (give the path of the JSON file)")
+        check_out_dir(out.parent)
+    return bench_main(out=out, quick=args.quick, riccati_only=args.riccati)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -328,5 +339,32 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
 
+def command() -> NoReturn:
+    """The `unimoto` executable (and `python -m unimoto`): `main`, then `leave`."""
+    leave(main())
+
+
+def leave(code: int) -> NoReturn:
+    """Exit with `code`, skipping the interpreter's teardown.
+
+    Tearing the interpreter down after a run takes 0.3-0.4 s (freeing the modules, the
+    compiled kernels and MuJoCo's models object by object) and writes nothing the run needs:
+    every file is complete, closed and renamed into place before `main` returns. The exit
+    handlers still run (Rerun's shutdown, logging, temporary folders), then the standard
+    streams are flushed. While another thread runs, the normal exit is taken: it joins them.
+    """
+    if threading.active_count() > 1:
+        sys.exit(code)
+    try:
+        atexit._run_exitfuncs()
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # a closed pipe or stream: nothing more can go out
+                pass
+        os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    command()

@@ -131,3 +131,35 @@ def test_sigint_midway_writes_interrupted_outputs(tmp_path: Path) -> None:
     assert 0.0 < m["sim_time_s"] < 600.0
     assert rrd_verify(tmp_path / "o" / "long.rrd").returncode == 0
     assert not list((tmp_path / "o").glob(".*.part"))
+
+
+LEAVE = """\
+import atexit, sys, threading, time
+from pathlib import Path
+from unimoto.harness.cli import leave
+mark = Path(sys.argv[1])
+atexit.register(lambda: mark.write_text("exit handler ran"))
+sys.stdout.write("buffered, no newline")  # still in the buffer when leave is called
+if sys.argv[2] == "thread":
+    def late() -> None:
+        time.sleep(0.5)
+        print(" / thread done", flush=True)
+    threading.Thread(target=late).start()
+leave(int(sys.argv[3]))
+"""
+
+
+@pytest.mark.parametrize("mode", ["alone", "thread"])
+def test_leave_runs_exit_handlers_flushes_and_keeps_the_code(tmp_path: Path, mode: str) -> None:
+    """The command's quick exit (no interpreter teardown) loses nothing a normal exit keeps:
+    exit handlers run, buffered output comes out, the code is the one given; with another
+    thread running it waits for it, as the normal exit does."""
+    mark = tmp_path / "mark.txt"
+    res = subprocess.run(
+        [sys.executable, "-c", LEAVE, str(mark), mode, "3"], capture_output=True, text=True
+    )
+    assert res.returncode == 3, res.stderr
+    assert mark.read_text() == "exit handler ran"
+    want = "buffered, no newline" + (" / thread done\n" if mode == "thread" else "")
+    assert res.stdout == want
+    assert res.stderr == ""

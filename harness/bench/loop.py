@@ -140,29 +140,44 @@ def bench_sweep(out_dir: Path, *, cells: int = 16) -> dict[str, Any]:
     """A sweep of `cells` motorcycle runs: --jobs 2 compiled, --jobs 2 reference, --jobs 1
     compiled, each a fresh `unimoto sweep` process as a user runs it (imports, workers'
     start, MJCF compile and the kernels' cache load are part of what is timed), each the
-    fastest of SWEEP_REPEATS interleaved repeats."""
+    fastest of SWEEP_REPEATS interleaved repeats.
+
+    A one-cell sweep (compiled, --jobs 1) beside them splits the jobs 1 time into what a
+    sweep process pays once (start-up, first-use costs, exit: `sweep_once_s`) and per cell
+    (`sweep_cell_s`). With once-cost S and cell time c, jobs 2 over jobs 1 is at most
+    (S + n c) / (S + n c / 2) for n cells, `sweep_jobs2_bound`: what no pool can beat."""
     tree = _tree(VEHICLES["motorcycle"])
     tree["name"] = "bench_sweep"
     scn_path = out_dir / "bench_sweep.yaml"
     scn_path.write_text(yaml.safe_dump(tree))
-    grid = "plant.mass_scale=" + ",".join(f"{1.0 + 0.02 * k:.2f}" for k in range(cells))
+    values = [f"{1.0 + 0.02 * k:.2f}" for k in range(cells)]
     times: dict[str, float] = {}
     tables: dict[str, str] = {}
-    configs = (("compiled_j2", 2, "1"), ("reference_j2", 2, "0"), ("compiled_j1", 1, "1"))
+    configs = (
+        ("compiled_j2", 2, "1", values),
+        ("reference_j2", 2, "0", values),
+        ("compiled_j1", 1, "1", values),
+        ("compiled_j1_one", 1, "1", values[:1]),
+    )
     for _ in range(SWEEP_REPEATS):  # interleaved, each figure the fastest of its repeats
-        for label, jobs, flag in configs:
+        for label, jobs, flag, vals in configs:
             sweep_out = out_dir / f"sweep_{label}"
             t0 = time.perf_counter()
             proc = _cli(
-                ["sweep", str(scn_path), "--grid", grid, "--jobs", str(jobs), "--out",
-                 str(sweep_out)],
+                ["sweep", str(scn_path), "--grid", "plant.mass_scale=" + ",".join(vals),
+                 "--jobs", str(jobs), "--out", str(sweep_out)],
                 {compiled.ENV: flag},
             )  # fmt: skip
             times[label] = min(times.get(label, math.inf), time.perf_counter() - t0)
             if proc.returncode != 0:
                 raise RuntimeError(f"sweep {label} failed: {proc.stderr.strip()[-300:]}")
             tables[label] = (sweep_out / "sweep_bench_sweep.csv").read_text()
+    cell = (times["compiled_j1"] - times["compiled_j1_one"]) / max(cells - 1, 1)
+    once = times["compiled_j1_one"] - cell
     return {
+        "sweep_once_s": once,
+        "sweep_cell_s": cell,
+        "sweep_jobs2_bound": (once + cells * cell) / (once + cells * cell / 2.0),
         "sweep_cells": cells,
         "sweep_compiled_j2_s": times["compiled_j2"],
         "sweep_reference_j2_s": times["reference_j2"],

@@ -359,6 +359,12 @@ def format_all(f: dict[str, Any]) -> str:
             f"{f['sweep_jobs2_over_jobs1']:.2f}x",
             "sweep_jobs2_over_jobs1",
         ),
+        (
+            f"  a sweep process: once {f['sweep_once_s']:.2f} s + {f['sweep_cell_s']:.2f} s a "
+            "cell; jobs 2 / jobs 1 at most",
+            f"{f['sweep_jobs2_bound']:.2f}x",
+            None,
+        ),
         ("peak RSS of a 60 s motorcycle run", f"{f['peak_rss_mb']:.0f} MB", "peak_rss_mb"),
         ("start-up of the kernels, warm cache", f"{f['warm_start_s']:.2f} s", "warm_start_s"),
     ]
@@ -389,7 +395,10 @@ def main(*, out: Path | None = None, quick: bool = False, riccati_only: bool = F
         figures = run_all(quick=quick)
         print(format_all(figures))
     if out is not None:
-        out.write_text(json.dumps(figures, indent=2) + "\n")
+        from unimoto.harness.output.atomic import write_text_atomic
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(out, json.dumps(figures, indent=2) + "\n")
         print(f"figures written: {out}")
     return 0
 
