@@ -82,8 +82,9 @@ def warm() -> float:
 
 
 # The kernels by the loop that calls them: the stage loop's, the fused loop's, and the
-# compiled motorcycle plant's (its whole fused step included).
-GROUPS = ("stage", "fused", "motorcycle")
+# compiled MuJoCo plants' (the motorcycle's, its whole fused step included, and the
+# unicycle's whole fused step).
+GROUPS = ("stage", "fused", "motorcycle", "unicycle")
 _loaded: set[str] = set()
 
 
@@ -91,7 +92,13 @@ def load(group: str) -> None:
     """Compile or load (from the disk cache) the kernels of `group` (GROUPS), once a process."""
     if group in _loaded:
         return
-    {"stage": _call_stage, "fused": _call_fused, "motorcycle": _call_plants}[group]()
+    calls = {
+        "stage": _call_stage,
+        "fused": _call_fused,
+        "motorcycle": _call_plants,
+        "unicycle": _call_unicycle_step,
+    }
+    calls[group]()
     _loaded.add(group)
 
 
@@ -100,13 +107,16 @@ def _groups(setup: Setup) -> tuple[str, ...]:
     loads the stage loop's at their first call, from the cache)."""
     from unimoto.harness import fused
     from unimoto.harness.plants.motorcycle.plant import MujocoMotorcyclePlant
+    from unimoto.harness.plants.unicycle import MujocoUnicyclePlant
 
-    plant = ("motorcycle",) if type(setup.plant) is MujocoMotorcyclePlant else ()
+    kind = type(setup.plant)
+    plant = ("motorcycle",) if kind is MujocoMotorcyclePlant else ()  # its stage loop's too
     if not fused.eligible(setup):
         return ("stage", *plant)
+    whole = plant or (("unicycle",) if kind is MujocoUnicyclePlant else ())
     sensors = setup.sensors
     odometry = setup.estimator is not None and sensors is not None and len(sensors.inputs.idx)
-    return (*plant, "fused") if (odometry or not plant) else plant
+    return (*plant, "fused") if (odometry or not whole) else whole
 
 
 def _call_stage() -> None:
@@ -305,20 +315,14 @@ def _observability_test(
     return test
 
 
-def _call_motorcycle_step(m: Any, d: Any) -> None:
-    """One call of the motorcycle's fused step with harness/fused.py's argument types, on
-    the one-body model `m` (it samples only: no decision, no physics step)."""
+def _step_args(n: int, nu: int) -> tuple[Any, ...]:
+    """The arguments of a whole-step kernel after its plant tuple (rows, sens, filt, ctl,
+    pred, spent, ts), with harness/fused.py's types, for 2 steps of an n-state, nu-input
+    model (the kernels sample only on these: no decision, no physics step)."""
     from unimoto.controllers.compiled import riccati as cr
-    from unimoto.harness.plants.compiled import motorcycle_step as ms
 
-    n, nu, N = 7, 2, 2
+    N = 2
     i64, b = np.zeros(3, dtype=np.int64), np.zeros(3, dtype=bool)
-    ints = np.array([1, 1, 0, 0, 1, time.CLOCK_MONOTONIC], dtype=np.int64)
-    plant = (
-        m._address, d._address, d.xpos, d.xmat, d.xquat, d.qvel, d.qpos, d.ctrl,
-        d.actuator_force, d.warning.number, i64, np.ones(1, dtype=bool), ints, np.ones(6),
-        np.zeros(3), i64, np.zeros((4, 3)), np.empty(7), np.empty(2), b,
-    )  # fmt: skip
     f1, f2, f3 = np.zeros(N), np.zeros((N, n)), np.zeros((N, n, n))
     rows = (np.arange(N, dtype=np.float64), f2.copy(), np.zeros((N, 2)), np.zeros((N, 1, 3)),
             np.zeros((N, 1, 4)), np.zeros((N, nu), dtype=bool), f2, np.zeros((N, nu)),
@@ -332,6 +336,42 @@ def _call_motorcycle_step(m: Any, d: Any) -> None:
            np.zeros(N, dtype=bool), f3, f3, np.zeros((N, n, nu)), np.zeros((N, nu)),
            f1)  # fmt: skip
     pred = (0, Q, 0.0, 0.01)
+    return rows, sens, filt, ctl, pred, np.zeros(3), np.zeros(2, dtype=np.int64)
+
+
+def _call_motorcycle_step(m: Any, d: Any) -> None:
+    """One call of the motorcycle's fused step with harness/fused.py's argument types, on
+    the one-body model `m` (it samples only: no decision, no physics step)."""
+    from unimoto.harness.plants.compiled import motorcycle_step as ms
+
+    i64, b = np.zeros(3, dtype=np.int64), np.zeros(3, dtype=bool)
+    ints = np.array([1, 1, 0, 0, 1, time.CLOCK_MONOTONIC], dtype=np.int64)
+    plant = (
+        m._address, d._address, d.xpos, d.xmat, d.xquat, d.qvel, d.qpos, d.ctrl,
+        d.actuator_force, d.warning.number, i64, np.ones(1, dtype=bool), ints, np.ones(6),
+        np.zeros(3), i64, np.zeros((4, 3)), np.empty(7), np.empty(2), b,
+    )  # fmt: skip
     geoms = np.zeros((0, 2), dtype=np.int32)
-    ms.control_step(0, True, False, geoms, plant, rows, sens, filt, ctl, pred, np.zeros(3),
-                    np.zeros(2, dtype=np.int64))  # fmt: skip
+    ms.control_step(0, True, False, geoms, plant, *_step_args(7, 2))
+
+
+def _call_unicycle_step() -> None:
+    """One call of the unicycle's fused step with harness/fused.py's argument types, on a
+    one-body model with a free joint at rest (it samples only)."""
+    import mujoco
+
+    from unimoto.harness.plants.compiled import unicycle_step as us
+
+    m = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><freejoint/><geom size='0.1'/></body></worldbody></mujoco>"
+    )
+    d = mujoco.MjData(m)
+    ints = np.array([0, 0, 1, time.CLOCK_MONOTONIC, 50], dtype=np.int64)
+    plant = (
+        m._address, d._address, d.qpos, d.qvel, d.xpos, d.xquat, d.ctrl, d.actuator_force,
+        d.warning.number, np.zeros(3, dtype=np.int64), ints, np.array([0.1, 0.3, 0.04, 0.5, 1e3]),
+        np.zeros(2), np.zeros(1), np.zeros(2, dtype=np.int64), np.zeros((4, 2)),
+        np.zeros(1, dtype=bool),
+    )  # fmt: skip
+    geoms = np.zeros((0, 2), dtype=np.int32)
+    us.control_step(0, True, False, geoms, plant, *_step_args(3, 2))

@@ -4,8 +4,9 @@ When the controller is the built-in H-infinity or LQR one and the estimator none
 or the H-infinity Kalman filter (their compiled twins, harness/compiled.py), everything
 between two plant advances is one kernel call (controllers/compiled/fused.py); Python
 reads and advances the plant and runs the filter's prediction (`_python_steps`). On the
-compiled MuJoCo motorcycle plant the whole control step, plant and prediction included, is
-one kernel (harness/plants/compiled/motorcycle_step.py, `_kernel_steps`). The noise of
+compiled MuJoCo plants (the motorcycle's, the unicycle's) the whole control step, plant and
+prediction included, is one kernel (harness/plants/compiled/motorcycle_step.py and
+unicycle_step.py, `_kernel_steps`). The noise of
 the sensors and of the inputs is drawn beforehand from the same generators, in the same
 order (a generator's draws do not depend on how they are grouped), so the run's arrays
 equal the stage loop's bit for bit.
@@ -155,8 +156,12 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
     steps = (t, a.x, a.vel, a.body_pos, a.body_quat, a.at_limit, x_ref, u_ff, noise,
              u_noise if noisy else np.zeros((n_steps, m)), noisy)  # fmt: skip
     whole = a.body_pos is not None and a.at_limit is not None and not odometry
-    take = _kernel_steps if whole and _kernel_plant(plant) else _python_steps
-    failure = take(run, bar, sens, filt, ctl_args, pred, steps)
+    kernel = step_kernel(plant) if whole else None
+    if kernel is None:
+        failure = _python_steps(run, bar, sens, filt, ctl_args, pred, steps)
+    else:
+        failure = _kernel_steps(kernel, run, bar, sens, filt, ctl_args, pred, steps)
+        run.plant_kernel = True
     run.u_prev = u_prev
     if kind != fused.NO_FILTER:
         run.obs.rank_min = int(obs_counts[n])
@@ -238,39 +243,52 @@ def _python_steps(
     return None
 
 
-def _kernel_plant(plant: Any) -> bool:
-    """Whether `plant` is a MuJoCo motorcycle plant on its compiled path."""
+def step_kernel(plant: Any) -> Any:
+    """The whole-step kernel module of `plant` (harness/plants/compiled: motorcycle_step,
+    unicycle_step) when it is a MuJoCo plant on the compiled path, else None."""
+    from unimoto.harness import compiled
     from unimoto.harness.plants.motorcycle.plant import MujocoMotorcyclePlant
+    from unimoto.harness.plants.unicycle import MujocoUnicyclePlant
 
-    return type(plant) is MujocoMotorcyclePlant and bool(plant.compiled)
+    if type(plant) is MujocoMotorcyclePlant and plant.compiled:
+        from unimoto.harness.plants.compiled import motorcycle_step
+
+        return motorcycle_step
+    if type(plant) is MujocoUnicyclePlant and compiled.enabled():
+        from unimoto.harness.plants.compiled import unicycle_step
+
+        return unicycle_step
+    return None
 
 
 def _kernel_steps(
-    run: _Run, bar: Any, sens: Any, filt: Any, ctl: Any, pred: Any, rows: Any
+    kernel: Any, run: _Run, bar: Any, sens: Any, filt: Any, ctl: Any, pred: Any, rows: Any
 ) -> Failure | None:
-    """The steps of `run_fused` on the compiled motorcycle plant: one kernel call each
-    (harness/plants/compiled/motorcycle_step.py); Python reads MuJoCo's contact list (its
-    length changes every step), the stop flag, and moves the progress bar."""
+    """The steps of `run_fused` on a compiled MuJoCo plant: one call each of its whole-step
+    kernel (`step_kernel`); Python reads MuJoCo's contact list where the plant checks it
+    (its length changes every step), the stop flag, and moves the progress bar."""
     from unimoto.harness.loop import Failure
-    from unimoto.harness.plants.compiled import motorcycle_step as ms
 
     plant: Any = run.setup.plant
-    d = plant.mjdata
-    view = ms.view_args(plant, max(1, round(run.dt / plant.timestep)))
+    contacts = kernel.CHECKS_CONTACTS
+    d = plant.mjdata if contacts else None  # the motorcycle's MjData: it checks contacts
+    view = kernel.view_args(plant, max(1, round(run.dt / plant.timestep)))
     spent, ts = np.zeros(3), np.zeros(2, dtype=np.int64)
     stop, n_steps, t = run.stop, run.n_steps, rows[0]
     run.arrays.t[:] = t
-    step = ms.control_step
+    step, refused = kernel.control_step, kernel.REFUSED
+    geoms = np.zeros((0, 2), dtype=np.int32)
     failure: Failure | None = None
     try:
         for k in range(n_steps + 1):
             stop_now = stop is not None and stop.signum is not None
             last = stop_now or k == n_steps
-            # A contiguous copy: one layout, so one compiled signature, whatever ncon is.
-            geoms = np.ascontiguousarray(d.contact.geom)
+            if d is not None:
+                # A contiguous copy: one layout, so one compiled signature, whatever ncon is.
+                geoms = np.ascontiguousarray(d.contact.geom)
             status = step(k, last, k > 0, geoms, view, rows, sens, filt, ctl, pred, spent, ts)
             run.count = k + 1
-            if status == ms.REFUSED:
+            if status == refused:
                 raise Refused
             if stop_now:
                 assert stop is not None
@@ -281,10 +299,7 @@ def _kernel_steps(
             if bar is not None:
                 bar.update(1)
     finally:
-        sp = view[14]  # the set-points the kernel integrated: the plant keeps them
-        plant._v_sp, plant._delta_sp, plant._r_roll = float(sp[0]), float(sp[1]), float(sp[2])
-        plant._fresh = plant._sat_fresh = False
-        plant._kinematics = None
+        kernel.keep(plant, view)
         for key, s in zip(("controller_s", "plant_s", "estimator_s"), spent, strict=True):
             run.spent[key] += float(s)
     return failure

@@ -181,6 +181,7 @@ class _Run:
             ("plant_s", "estimator_s", "observability_s", "controller_s"), 0.0
         )
         self.count = 0
+        self.plant_kernel = False  # the fused loop stepped the plant in its whole-step kernel
         self.u_prev = np.zeros(model.m)
         # A plugin's own per-step diagnostics, one series per name.
         n = self.n_steps + 1
@@ -414,7 +415,7 @@ def simulate(
         run.unobservable = fast.unobservable
         failure = _stage_loop(run, progress)
     loop_wall = time.perf_counter() - wall0
-    if getattr(setup.plant, "compiled", False) is True:
+    if getattr(setup.plant, "compiled", False) is True or run.plant_kernel:
         parts = (*parts, "plant")
     singular = getattr(setup.controller, "singular_events", None)
     return LoopResult(

@@ -13,7 +13,7 @@ import pytest
 from unimoto.controllers.compiled import fused as kernel
 from unimoto.harness import compiled, fused
 from unimoto.harness.loop import StopFlag
-from unimoto.harness.plants.compiled import motorcycle_step
+from unimoto.harness.plants.compiled import motorcycle_step, unicycle_step
 from unimoto.harness.run import run
 from unimoto.harness.scenario import load_named
 
@@ -45,13 +45,12 @@ def _compiled(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_the_loaded_kernels_have_the_one_signature_the_runs_use() -> None:
     for group in compiled.GROUPS:
         compiled.load(group)
-    assert len(kernel.decide.signatures) == 1
-    assert len(motorcycle_step.control_step.signatures) == 1
+    steps = (kernel.decide, motorcycle_step.control_step, unicycle_step.control_step)
+    assert [len(f.signatures) for f in steps] == [1, 1, 1]
     for name in ("unicycle_circle", "motorcycle_lane_change", "unicycle_hinf_hinfkf"):
         out = run(scenario=load_named(name, ["duration=1.0"]), out_dir=None)
         assert "loop" in out.metrics["compiled_parts"], name
-    assert len(kernel.decide.signatures) == 1  # no compile inside a run
-    assert len(motorcycle_step.control_step.signatures) == 1
+    assert [len(f.signatures) for f in steps] == [1, 1, 1]  # no compile inside a run
 
 
 def test_apply_loads_the_kernels_of_the_path_a_run_takes() -> None:
@@ -62,13 +61,14 @@ def test_apply_loads_the_kernels_of_the_path_a_run_takes() -> None:
     unicycle = build(load_named("unicycle_circle"), None)
     assert compiled._groups(compiled.apply(motorcycle).setup) == ("motorcycle",)
     assert compiled._groups(compiled.apply(flat).setup) == ("stage",)
-    assert compiled._groups(compiled.apply(unicycle).setup) == ("fused",)
+    assert compiled._groups(compiled.apply(unicycle).setup) == ("unicycle",)
 
 
-def test_the_motorcycle_plant_runs_compiled_on_the_compiled_path_only(
-    monkeypatch: pytest.MonkeyPatch,
+@pytest.mark.parametrize("name", ["motorcycle_lane_change", "unicycle_circle"])
+def test_the_mujoco_plants_run_compiled_on_the_compiled_path_only(
+    name: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    scn = load_named("motorcycle_lane_change", ["duration=0.5"])
+    scn = load_named(name, ["duration=0.5"])
     assert "plant" in run(scenario=scn, out_dir=None).metrics["compiled_parts"]
     monkeypatch.setenv(compiled.ENV, "0")
     assert run(scenario=scn, out_dir=None).metrics["compiled_parts"] == []

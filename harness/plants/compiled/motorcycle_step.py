@@ -16,36 +16,28 @@ only, when asked (the last step, or a stop signal).
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 from typing import Any
 
-import llvmlite.binding as llvm
 import numpy as np
-from numba import types
 
-from unimoto.controllers.compiled import fused
-from unimoto.estimators.compiled import ekf, hinf_kf
 from unimoto.harness.plants.compiled import motorcycle
+from unimoto.harness.plants.compiled.steps import (
+    A_U,
+    DECIDED,
+    REFUSED,
+    SAMPLED,
+    decide,
+    now,
+    predict,
+    sampled,
+)
 from unimoto.models.base import FloatArray
 from unimoto.models.compiled.jit import njit
 
-DECIDED, REFUSED, SAMPLED = 0, 1, 2
+__all__ = ["DECIDED", "REFUSED", "SAMPLED", "control_step", "keep", "view_args"]
 
-_LIBC = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-llvm.add_symbol(
-    "unimoto_clock_gettime", ctypes.cast(_LIBC.clock_gettime, ctypes.c_void_p).value or 0
-)
-_clock_gettime: Any = types.ExternalFunction(
-    "unimoto_clock_gettime", types.int32(types.int32, types.intp)
-)
-
-
-@njit
-def now(clock: int, ts: np.ndarray) -> float:
-    """Seconds on the POSIX clock `clock` (ts: a scratch int64 (2,), timespec's layout)."""
-    _clock_gettime(clock, ts.ctypes.data)
-    return float(ts[0]) + 1e-9 * float(ts[1])
+# The forbidden ground contacts of `failure()` are checked from MjData's contact list.
+CHECKS_CONTACTS = True
 
 
 @njit
@@ -64,16 +56,16 @@ def control_step(
     ts: np.ndarray,
 ) -> int:
     """Control step k (see the module's text). geoms: MjData's contact geom pairs (ncon x 2)
-    of the last physics step, checked when `contacts`. spent (4,): seconds added to the
-    controller, plant and estimator stages, and this step's fused-call time [us]."""
+    of the last physics step, checked when `contacts`. spent (3,): seconds added to the
+    controller, plant and estimator stages."""
     (m_addr, d_addr, xpos, xmat, xquat, qvel, qpos, ctrl, force, warn, unstable, allowed,
      ints, floats, sp, acts, bounds, x_buf, vel_buf, sat) = plant  # fmt: skip
     frame, rear, dr, steer, steps, clk = ints[0], ints[1], ints[2], ints[3], ints[4], ints[5]
     radius, half_width, sink, dt_phys, roll_limit = (
         floats[0], floats[1], floats[2], floats[3], floats[4],
     )  # fmt: skip
-    (t, a_x, a_vel, body_pos, body_quat, at_limit, x_ref, u_ff, noise, u_noise,
-     noisy) = run  # fmt: skip
+    a_x, a_vel, body_pos, body_quat, at_limit = run[1], run[2], run[3], run[4], run[5]
+    u_noise, noisy = run[9], run[10]
     # sample: the plant's state and the failure checks of `failure()`, then the rows
     if contacts:
         for i in range(geoms.shape[0]):
@@ -91,28 +83,13 @@ def control_step(
     body_quat[k] = xquat[1:]
     xk = a_x[k]
     if last:
-        dx, dy = xk[0] - x_ref[k, 0], xk[1] - x_ref[k, 1]
-        return SAMPLED if np.hypot(dx, dy) < floats[5] else REFUSED
+        return sampled(xk, run[6][k], floats[5])
     # estimate and control
-    s_idx, s_std, s_every, s_angle = sens
-    kind, fx, fP, R_all, theta, W, C_obs, obs_counts = filt
-    (code, prm, angles, ff, Q, r, rho, policy, margin, lo, hi, rules, P_prev, u_prev, cstate,
-     x_hat, P_hat, x_prior, P_prior, z_meas, vel_hat, rho_used, feasible, P_ctrl, A_lin, B_lin,
-     a_u, solve_us) = ctl  # fmt: skip
-    c0 = now(clk, ts)
-    status = fused.decide(
-        k, xk, code, prm, angles, kind, fx, fP, s_idx, s_std, s_every, s_angle, noise[k],
-        R_all, theta, W, C_obs, obs_counts, x_ref[k], u_ff[k], ff, Q, r, rho, policy, margin,
-        lo, hi, rules, P_prev, u_prev, cstate, x_hat, P_hat, x_prior, P_prior, z_meas,
-        vel_hat, rho_used, feasible, P_ctrl, A_lin, B_lin, a_u, floats[5],
-    )  # fmt: skip
-    c1 = now(clk, ts)
-    if status != fused.DECIDED:
+    if decide(k, xk, run, sens, filt, ctl, floats[5], spent, clk, ts) != DECIDED:
         return REFUSED
-    solve_us[k] = (c1 - c0) * 1e6
-    spent[0] += c1 - c0
+    c1 = now(clk, ts)
     # advance, then the actuator limits at the period's end
-    u = a_u[k]
+    u = ctl[A_U][k]
     u_applied = u + u_noise[k] if noisy else u
     sp[0], sp[1], sp[2] = motorcycle.advance(
         m_addr, d_addr, ctrl, xmat, frame, radius, half_width, sink, sp[0], sp[1],
@@ -122,16 +99,7 @@ def control_step(
     at_limit[k, 1] = sat[1] or sat[2]
     c2 = now(clk, ts)
     spent[1] += c2 - c1
-    # predict with the commanded input (no odometry on this path)
-    p_kind, Q_pred, max_step, dt = pred
-    if p_kind == fused.EKF:
-        xn, Pn = ekf.predict(code, prm, angles, fx, fP, u, dt, Q_pred, max_step)
-        fx[:] = xn
-        fP[:, :] = Pn
-    elif p_kind == fused.HINF_KF:
-        xn, Pn = hinf_kf.predict(code, prm, angles, fx, fP, u, dt, Q_pred, max_step)
-        fx[:] = xn
-        fP[:, :] = Pn
+    predict(pred, filt, ctl, u)
     spent[2] += now(clk, ts) - c2
     return DECIDED
 
@@ -162,3 +130,12 @@ def view_args(plant: Any, steps: int) -> tuple[Any, ...]:
         np.asarray(parts.allowed, dtype=np.bool_), ints, floats, sp, plant._acts,
         plant._bounds, np.empty(7), np.empty(2), np.zeros(3, dtype=np.bool_),
     )  # fmt: skip
+
+
+def keep(plant: Any, view: tuple[Any, ...]) -> None:
+    """Hand the plant what the kernel changed outside MjData: its set-points and rolling
+    radius, and its caches marked stale."""
+    sp = view[14]
+    plant._v_sp, plant._delta_sp, plant._r_roll = float(sp[0]), float(sp[1]), float(sp[2])
+    plant._fresh = plant._sat_fresh = False
+    plant._kinematics = None
