@@ -13,7 +13,8 @@ refused by a named check whose claim the test verifies independently:
 
   CAREX  n    outcome here   why
   1-3,5  2-9  solved
-  2      2    semidefinite   the stabilizing X has a zero eigenvalue
+  2      2    semidefinite   the stabilizing X has a zero eigenvalue (on AVX2-only CPUs
+                             the computed P passes Cholesky: solved, singular to rounding)
   4      8    indefinite     Q is indefinite, so is the stabilizing X (min eig -2.5e-2)
   6      30   semidefinite
   7      2    solved         (scipy: bad residual; here Newton-refined)
@@ -191,6 +192,10 @@ def scipy_x(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.nd
     return 0.5 * (X + X.T)
 
 
+# Refused examples whose verdict the last bits decide (see the test of definiteness).
+ROUNDING_DECIDES = {2}
+
+
 def test_the_table_covers_the_collection() -> None:
     assert SOLVED.isdisjoint(REFUSED) and SOLVED | set(REFUSED) == set(NUMBERS)
 
@@ -227,9 +232,26 @@ def _refusal(k: int) -> tuple[Case, RiccatiInfeasible]:
 
 @pytest.mark.parametrize("k", sorted(k for k, c in REFUSED.items() if c.name.endswith("DEFINITE")))
 def test_refused_as_semidefinite_or_indefinite_truly(k: int) -> None:
-    """A stabilizing solution exists (scipy's, checked here) and its definiteness is as said."""
-    (A, B, Q, R), exc = _refusal(k)
+    """A stabilizing solution exists (scipy's, checked here) and its definiteness is as said.
+
+    CAREX 2's X has an exact zero eigenvalue: whether the Cholesky test of the computed P
+    fails (the refusal) or passes depends on the last bits, which differ between CPUs
+    (it fails with AVX-512 BLAS kernels, passes with AVX2 ones). Where it passes, the P
+    returned must be that X, singular to rounding: it is compared with scipy's instead."""
+    A, B, Q, R = carex(k)
     G = g_matrix(B, R)
+    if k in ROUNDING_DECIDES:
+        try:
+            sol = solve_are(A, G, Q)
+        except RiccatiInfeasible:
+            pass
+        else:
+            X = scipy_x(A, B, Q, R)
+            assert np.linalg.norm(sol.P - X) <= 1e-9 * np.linalg.norm(X)
+            eig = np.linalg.eigvalsh(sol.P)
+            assert abs(eig[0]) <= 1e-12 * eig[-1]  # measured: 0.0
+            return
+    (A, B, Q, R), exc = _refusal(k)
     X = scipy_x(A, B, Q, R)
     res = X @ A + A.T @ X + Q - X @ G @ X  # X solves the CARE, to scipy's decimals
     np.testing.assert_array_almost_equal(res, np.zeros_like(res), decimal=MIN_DECIMAL[k])

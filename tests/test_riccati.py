@@ -92,21 +92,37 @@ def test_fast_equals_scipy():
 
 
 def test_scipy_pitfall_reproduced_and_refused():
-    """docs/mathematics.md: scipy returns a wrong P at rho = 1 and 0.5 without raising."""
+    """docs/mathematics.md: scipy returns a wrong P at rho = 1 and 0.5 without raising.
+
+    Whether scipy sees the eigenvalues on the axis itself depends on the rounding of the
+    BLAS and SIMD kernels: with AVX-512 (OpenBLAS SkylakeX) it returns the wrong P at
+    both; with AVX2 only (Haswell) it raises at rho = 1 and returns the wrong P at 0.5.
+    Where it returns a P, that P is wrong by these margins; either way both methods here
+    refuse, and the pitfall shows at rho = 0.5 on both kinds."""
     A, B = unicycle_ab(0.3, 1.0)
+    returned = []
     for rho in (1.0, 0.5):
-        P = scipy_care(A, B, Q3, r=R_U, rho=rho)  # does not raise
-        assert np.linalg.eigvalsh(0.5 * (P + P.T))[0] < -1e4
-        assert np.linalg.norm(abs_residual(A, B, Q3, P, r=R_U, rho=rho)) > 1e8
+        try:
+            P = scipy_care(A, B, Q3, r=R_U, rho=rho)  # the pitfall: no error...
+        except np.linalg.LinAlgError:
+            P = None  # ...unless this machine's rounding lets scipy see the axis
+        if P is not None:
+            returned.append(rho)
+            assert np.linalg.eigvalsh(0.5 * (P + P.T))[0] < -1e4
+            assert np.linalg.norm(abs_residual(A, B, Q3, P, r=R_U, rho=rho)) > 1e8
         for method in ("fast", "scipy"):
             with pytest.raises(RiccatiInfeasible) as exc:
                 solve_hinf_are(A, B, Q3, r=R_U, rho=rho, method=method)
             assert exc.value.rho == rho
-            # fast: the pair on the axis; scipy: its wrong P's residual (1.0)
-            want = RiccatiCheck.IMAGINARY_AXIS if method == "fast" else RiccatiCheck.RESIDUAL
+            # fast: the pair on the axis; scipy: its wrong P's residual (1.0), or its error
+            want = RiccatiCheck.IMAGINARY_AXIS
+            if method == "scipy":
+                want = RiccatiCheck.RESIDUAL if P is not None else RiccatiCheck.SCIPY
             assert exc.value.check is want
             assert exc.value.value <= exc.value.threshold or method == "scipy"
-    # Between the two failure modes scipy raises itself; the fast solver refuses too.
+    assert 0.5 in returned
+    # Between the two failure modes scipy raises itself (with AVX-512; with AVX2 only it
+    # returns a wrong P at 1.5); the fast solver refuses on the axis either way.
     for rho in (1.5, 3.0):
         with pytest.raises(RiccatiInfeasible, match="imaginary axis") as exc:
             solve_hinf_are(A, B, Q3, r=R_U, rho=rho)
@@ -115,7 +131,8 @@ def test_scipy_pitfall_reproduced_and_refused():
         assert f"{e.value:.1e}" in e.reason and f"{e.threshold:.1e}" in e.reason
         with pytest.raises(RiccatiInfeasible) as exc:
             solve_hinf_are(A, B, Q3, r=R_U, rho=rho, method="scipy")
-        assert exc.value.check is RiccatiCheck.SCIPY
+        assert exc.value.check in (RiccatiCheck.SCIPY, RiccatiCheck.RESIDUAL)
+        assert exc.value.check is RiccatiCheck.SCIPY or exc.value.value > 0.5
     # From rho = 5 on scipy is right and both agree.
     fast = solve_hinf_are(A, B, Q3, r=R_U, rho=5.0)
     assert rel(fast.P, scipy_care(A, B, Q3, r=R_U, rho=5.0)) < 1e-9
