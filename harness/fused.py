@@ -203,6 +203,7 @@ def _python_steps(
         if plant.failure() is not None:
             raise Refused
         if stop is not None and stop.signum is not None:
+            run.stop_seen = k
             # The stage loop's checks before this one passed: the plant is up and the
             # position error below the bound (checked here, as the kernel does).
             if not np.hypot(*(xk[:2] - x_ref[k][:2])) < DIVERGED_POSITION_M:
@@ -282,6 +283,8 @@ def _kernel_steps(
     try:
         for k in range(n_steps + 1):
             stop_now = stop is not None and stop.signum is not None
+            if stop_now:
+                run.stop_seen = k
             last = stop_now or k == n_steps
             if d is not None:
                 # A contiguous copy: one layout, so one compiled signature, whatever ncon is.

@@ -182,6 +182,9 @@ class _Run:
         )
         self.count = 0
         self.plant_kernel = False  # the fused loop stepped the plant in its whole-step kernel
+        # A stop flag is honoured from this step on (a rerun of a refused fused run: `resume`).
+        self.stop_from = 0
+        self.stop_seen: int | None = None  # the step at which the fused loop saw the flag
         self.u_prev = np.zeros(model.m)
         # A plugin's own per-step diagnostics, one series per name.
         n = self.n_steps + 1
@@ -257,9 +260,18 @@ class _Run:
         pos_err = np.hypot(*(x[:2] - self.arrays.x_ref[k][:2]))
         if not pos_err < DIVERGED_POSITION_M:
             return Failure("diverged", f"position error {pos_err:.3g} m", t)
-        if self.stop is not None and self.stop.signum is not None:
+        if k >= self.stop_from and self.stop is not None and self.stop.signum is not None:
             return Failure("interrupted", f"stopped by signal {self.stop.signum}", t)
         return None
+
+    def resume(self) -> int:
+        """The step from which the stage loop's rerun of this refused fused run honours a
+        stop flag: where the fused loop saw it, else the step after the last one it took
+        (the signal came during it), so the rerun stops where this run would have; 0 while
+        no signal is pending (one that comes during the rerun stops it at once)."""
+        if self.stop is None or self.stop.signum is None:
+            return 0
+        return self.stop_seen if self.stop_seen is not None else self.count
 
     def estimate(self, k: int, t: float, x: np.ndarray) -> Belief | Failure:
         """The belief the controller acts on: the filter's after this step's measurement, or
@@ -397,6 +409,7 @@ def simulate(
     wall0 = time.perf_counter()
     run: _Run | None = None
     failure: Failure | None = None
+    resume = 0
     parts = fast.parts
     if fast.parts and fused.eligible(setup):
         run = _Run(scn, setup, stop)
@@ -406,12 +419,14 @@ def simulate(
             failure = fused.run_fused(run, bar)
             parts = (*fast.parts, "loop")
         except fused.Refused:
+            resume = run.resume()
             run = None  # the stage loop runs it again from the start
         finally:
             if bar is not None:
                 bar.close()
     if run is None:
         run = _Run(scn, setup, stop)
+        run.stop_from = resume
         run.unobservable = fast.unobservable
         failure = _stage_loop(run, progress)
     loop_wall = time.perf_counter() - wall0

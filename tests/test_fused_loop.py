@@ -105,3 +105,34 @@ def test_a_stopped_run_matches_the_stage_loop(
             np.testing.assert_array_equal(va, vb, err_msg=key)
     assert a.metrics["rmse"] == b.metrics["rmse"]
     assert a.metrics.get("observability") == b.metrics.get("observability")
+
+
+def test_a_signal_in_the_refused_step_stops_the_rerun_where_the_stage_loop_would(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A signal that comes during the step the fused loop refuses: the stage loop's rerun
+    honours it from the next step on (as a stage loop that got it then), not at t = 0."""
+    scn = load_named("motorcycle_xy_only")
+    plain = run(scenario=scn, out_dir=None)  # fails; the stage loop decides it
+    flag, refused_after = StopFlag(), []
+    original = fused.run_fused
+
+    def refuse_with_a_signal(r: object, bar: object) -> object:
+        try:
+            return original(r, bar)  # type: ignore[arg-type]
+        except fused.Refused:
+            flag.signum = 2  # the signal arrives in the step the fused loop refuses
+            refused_after.append(r.count)  # type: ignore[attr-defined]
+            raise
+
+    monkeypatch.setattr(fused, "run_fused", refuse_with_a_signal)
+    out = run(scenario=scn, out_dir=None, stop=flag)
+    assert refused_after and refused_after[0] > 1
+    dt = 1.0 / scn.controller.rate_hz
+    fail_step = round(plain.metrics["sim_time_s"] / dt)
+    if fail_step < refused_after[0]:  # the failure comes first: the signal is moot
+        assert out.metrics["status"] == plain.metrics["status"] == "diverged"
+        assert out.metrics["sim_time_s"] == plain.metrics["sim_time_s"]
+    else:
+        assert out.metrics["status"] == "interrupted"
+        assert out.metrics["sim_time_s"] == pytest.approx(refused_after[0] * dt)
