@@ -12,7 +12,7 @@ where). `warm()` tests the cache; when it is cold it compiles every kernel, with
 argument types the loops use, printing one line on stderr, so no run nor forked sweep
 worker compiles in the middle of a loop. With a warm cache `apply` loads only the kernels
 of the path a run takes (`load`, by group: the stage loop's, the fused loop's, the
-compiled motorcycle plant's), before its loop starts.
+compiled motorcycle plant's, the unicycle's whole step), before its loop starts.
 """
 
 from __future__ import annotations

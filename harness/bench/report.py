@@ -298,15 +298,33 @@ def run_all(*, quick: bool = False) -> dict[str, Any]:
         figures["unicycle"] = bench_vehicle("unicycle", out)
         figures.update(bench_sweep(out, cells=4 if quick else 16))
         figures.update(bench_memory(out))
+    from unimoto.harness.output.provenance import environment
+
+    env = environment()
     figures["machine"] = {
-        "cpu": platform.processor() or platform.machine(),
+        "cpu": _cpu_model() or platform.processor() or platform.machine(),
         "cores": os.cpu_count(),
         "python": platform.python_version(),
         "load_average": list(os.getloadavg()),
+        # numpy's SIMD (AVX-512 or not: its tan, arctan2, arcsin) and OpenBLAS's kernel
+        "numpy_simd": env.get("numpy_simd"),
+        "blas_kernel": env.get("blas_kernel"),
     }
     figures["targets"] = {k: {"op": op, "bound": b} for k, (op, b) in TARGETS.items()}
     figures["meets"] = {k: _meets(_value(figures, k), rule) for k, rule in TARGETS.items()}
     return figures
+
+
+def _cpu_model() -> str | None:
+    """The CPU's model name (Linux's /proc/cpuinfo), or None."""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return None
 
 
 def format_all(f: dict[str, Any]) -> str:
@@ -380,6 +398,7 @@ def format_all(f: dict[str, Any]) -> str:
     m = f["machine"]
     load = ", ".join(f"{x:.1f}" for x in m["load_average"])
     lines.append(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, load {load}")
+    lines.append(f"  numpy SIMD {m.get('numpy_simd')}; OpenBLAS kernel {m.get('blas_kernel')}")
     lines += ["", "Python Riccati path (context):", format_riccati(f["riccati_python"])]
     return "\n".join(lines)
 
