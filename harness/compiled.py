@@ -149,16 +149,22 @@ def _call_stage() -> None:
     flatness.step(x[:3].copy(), v2, False, v2, v2, v2, 1.0, 6.0, 5.0, 0.01, 0.1)
 
 
-def _call_plants() -> None:
-    """One call of each plant kernel, on a one-body model (no physics step taken)."""
+def _one_body() -> tuple[Any, Any]:
+    """A one-body model with a free joint at rest, and its data: what the plant kernels'
+    warm-up calls run on."""
     import mujoco
-
-    from unimoto.harness.plants.compiled import motorcycle
 
     m = mujoco.MjModel.from_xml_string(
         "<mujoco><worldbody><body><freejoint/><geom size='0.1'/></body></worldbody></mujoco>"
     )
-    d = mujoco.MjData(m)
+    return m, mujoco.MjData(m)
+
+
+def _call_plants() -> None:
+    """One call of each plant kernel, on a one-body model (no physics step taken)."""
+    from unimoto.harness.plants.compiled import motorcycle
+
+    m, d = _one_body()
     motorcycle.state(d.xpos, d.xmat, d.qvel, d.qpos, 1, 1, 0, 0, np.empty(7), np.empty(2))
     _call_motorcycle_step(m, d)
     acts = np.zeros(3, dtype=np.int64)
@@ -358,14 +364,9 @@ def _call_motorcycle_step(m: Any, d: Any) -> None:
 def _call_unicycle_step() -> None:
     """One call of the unicycle's fused step with harness/fused.py's argument types, on a
     one-body model with a free joint at rest (it samples only)."""
-    import mujoco
-
     from unimoto.harness.plants.compiled import unicycle_step as us
 
-    m = mujoco.MjModel.from_xml_string(
-        "<mujoco><worldbody><body><freejoint/><geom size='0.1'/></body></worldbody></mujoco>"
-    )
-    d = mujoco.MjData(m)
+    m, d = _one_body()
     ints = np.array([0, 0, 1, time.CLOCK_MONOTONIC, 50], dtype=np.int64)
     plant = (
         m._address, d._address, d.qpos, d.qvel, d.xpos, d.xquat, d.ctrl, d.actuator_force,
