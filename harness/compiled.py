@@ -60,11 +60,13 @@ def warm() -> float:
     if _warm_s is not None:
         return 0.0
     t0 = time.perf_counter()
-    from unimoto.models.compiled import jit, vehicles
+    from unimoto.estimators.compiled import propagation
+    from unimoto.models import vehicles
+    from unimoto.models.compiled import jit
 
     x3, u2 = np.array([0.0, 0.0, 0.1]), np.array([1.0, 0.1])
-    vehicles.f(vehicles.UNICYCLE, np.zeros(6), x3, u2)
-    cold = sum(vehicles.f.stats.cache_misses.values()) > 0
+    propagation.transition(vehicles.UNICYCLE, np.zeros(6), x3, u2, 0.01)
+    cold = sum(propagation.transition.stats.cache_misses.values()) > 0
     if cold:
         where = jit.cache_dir() or "__pycache__ beside the installed sources"
         print(
@@ -124,7 +126,7 @@ def _call_stage() -> None:
     from unimoto.controllers.compiled import flatness, hinf
     from unimoto.controllers.compiled import riccati as cr
     from unimoto.estimators.compiled import ekf, hinf_kf, observability
-    from unimoto.models.compiled import vehicles
+    from unimoto.models import vehicles
 
     prm = np.array([1.4, 0.6, 0.55, 9.81, 0.0, 0.0])
     x = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 4.0, 0.0])
@@ -181,7 +183,7 @@ def _call_fused() -> None:
     from unimoto.controllers.compiled import fused
     from unimoto.controllers.compiled import riccati as cr
     from unimoto.estimators.compiled import ekf, hinf_kf
-    from unimoto.models.compiled import vehicles
+    from unimoto.models import vehicles
 
     prm = np.array([1.4, 0.6, 0.55, 9.81, 0.0, 0.0])
     x = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 4.0, 0.0])
@@ -217,7 +219,7 @@ def twin(obj: object) -> object | None:
     from unimoto.estimators.compiled.hinf_kf import CompiledHInfinityKF
     from unimoto.estimators.ekf import EKF
     from unimoto.estimators.hinf_kf import HInfinityKF
-    from unimoto.models.compiled.vehicles import encode
+    from unimoto.models.vehicles import encode
 
     kind = type(obj)  # exact classes only: a subclass may change what a step does
     table: dict[type, type] = {
@@ -267,7 +269,7 @@ def apply(setup: Setup) -> CompiledSetup:
     """
     if not enabled():
         return CompiledSetup(setup, (), None)
-    from unimoto.models.compiled.vehicles import encode
+    from unimoto.models.vehicles import encode
 
     warm()
     parts: list[str] = []

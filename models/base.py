@@ -8,13 +8,20 @@ same H-infinity controller serves the unicycle and the motorcycle.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+
+# The kernel code of each built-in model (models/vehicles.py dispatches on it) and the
+# length of every model's parameter vector.
+UNICYCLE = 0
+MOTORCYCLE = 1
+CAR = 2
+N_PRM = 6
 
 
 def wrap_angle(a: FloatArray | float) -> FloatArray:
@@ -44,14 +51,21 @@ class Model:
       angle_states: indices of states that are angles (wrapped in errors).
       f: (x (n,), u (m,)) -> x_dot (n,).
       jacobians: (x (n,), u (m,)) -> (A (n x n), B (n x m)) = (df/dx, df/du).
+      code, prm: the model as kernels take it (models/vehicles.py): its code (UNICYCLE,
+        MOTORCYCLE, CAR) and parameter vector (N_PRM,); f and jacobians are those kernels
+        with prm bound, run as written.
     """
 
     name: str
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
     angle_states: tuple[int, ...]
-    f: Callable[[FloatArray, FloatArray], FloatArray]
-    jacobians: Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
+    f: Callable[[FloatArray, FloatArray], FloatArray] = field(compare=False)
+    jacobians: Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]] = field(
+        compare=False
+    )
+    code: int = -1
+    prm: FloatArray = field(default_factory=lambda: np.zeros(N_PRM), compare=False)
 
     @property
     def n(self) -> int:

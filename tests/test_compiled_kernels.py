@@ -26,7 +26,7 @@ from unimoto.estimators.hinf_kf import HInfinityKF
 from unimoto.estimators.observability import unobservable_states
 from unimoto.models import motorcycle, unicycle
 from unimoto.models.belief import Belief
-from unimoto.models.compiled import vehicles
+from unimoto.models import vehicles
 from unimoto.models.errors import RiccatiInfeasible
 
 TOL = 1e-12
@@ -66,30 +66,6 @@ class _Ref:
         return self.x[:2].copy(), self.u.copy(), 0.1 * self.u
 
 
-@pytest.mark.parametrize("p", MOTO_PARAMS, ids=["seed", "kappa", "lean_steer"])
-def test_motorcycle_f_and_jacobians(p: motorcycle.MotorcycleParams) -> None:
-    code, prm = vehicles.encode(motorcycle.motorcycle_model(p))  # type: ignore[misc]
-    rng = np.random.default_rng(1)
-    for _ in range(200):
-        x, u = moto_point(rng)
-        assert rel(vehicles.f(code, prm, x, u), motorcycle.f(x, u, p)) < TOL
-        A, B = vehicles.jacobians(code, prm, x, u)
-        A2, B2 = motorcycle.jacobians(x, u, p)
-        assert rel(A, A2) < TOL and rel(B, B2) < TOL
-
-
-def test_unicycle_f_and_jacobians_and_encode() -> None:
-    code, prm = vehicles.encode(unicycle.unicycle_model())  # type: ignore[misc]
-    assert code == vehicles.UNICYCLE
-    assert vehicles.encode(unicycle.car_model()) is None  # no kernel: the Python path
-    rng = np.random.default_rng(2)
-    for _ in range(100):
-        x, u = rng.normal(size=3) * 3, rng.normal(size=2)
-        assert rel(vehicles.f(code, prm, x, u), unicycle.f(x, u)) < TOL
-        for a, b in zip(vehicles.jacobians(code, prm, x, u), unicycle.jacobians(x, u), strict=True):
-            assert rel(a, b) < TOL
-
-
 def _problems(seed: int, count: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
     """Unicycle and motorcycle linearizations with rho spread over feasible and infeasible."""
     rng = np.random.default_rng(seed)
@@ -101,7 +77,7 @@ def _problems(seed: int, count: int) -> list[tuple[np.ndarray, np.ndarray, np.nd
             A, B = unicycle.jacobians(x, np.array([rng.uniform(0.0, 2.0), rng.uniform(-1, 1)]))
         else:
             x, u = moto_point(rng)
-            A, B = motorcycle.jacobians(x, 0.3 * u, p)
+            A, B = motorcycle.jacobians(x, 0.3 * u, p.vector())
         Q = np.diag(rng.uniform(1.0, 10.0, size=A.shape[0]))
         out.append((A, B, Q, float(np.exp(rng.uniform(np.log(0.3), np.log(30.0))))))
     return out
@@ -270,7 +246,7 @@ def test_observability_same_verdicts() -> None:
         C = np.eye(7)[measured]
         for _ in range(30):
             x, u = moto_point(rng)
-            want = unobservable_states(motorcycle.jacobians(x, u, p)[0], C, names)
+            want = unobservable_states(motorcycle.jacobians(x, u, p.vector())[0], C, names)
             got = cobs.unobservable_at(code, prm, x, u, C, 1e-9)
             assert tuple(n for n, m in zip(names, got, strict=True) if m) == want
             seen.add(want)

@@ -51,9 +51,9 @@ def _fd(fun, z: np.ndarray, eps: float = 1e-6) -> np.ndarray:
 @pytest.mark.parametrize("params", [P, MotorcycleParams(p=1.2, b=0.45, h=0.7, g=9.81)])
 def test_jacobians_match_central_differences(params: MotorcycleParams) -> None:
     for x, u in _random_points(25, seed=7):
-        A, B = jacobians(x, u, params)
-        A_fd = _fd(lambda z, u=u: f(z, u, params), x)
-        B_fd = _fd(lambda w, x=x: f(x, w, params), u)
+        A, B = jacobians(x, u, params.vector())
+        A_fd = _fd(lambda z, u=u: f(z, u, params.vector()), x)
+        B_fd = _fd(lambda w, x=x: f(x, w, params.vector()), u)
         np.testing.assert_allclose(A, A_fd, rtol=1e-6, atol=1e-7)
         np.testing.assert_allclose(B, B_fd, rtol=1e-6, atol=1e-7)
 
@@ -61,7 +61,7 @@ def test_jacobians_match_central_differences(params: MotorcycleParams) -> None:
 def test_rows_match_the_hand_expanded_seed() -> None:
     """Rows 1-4, 6, 7 of eq. 7.71 as printed; row 5 as corrected in docs/mathematics.md."""
     for x, u in _random_points(20, seed=11):
-        xd = f(x, u, P)
+        xd = f(x, u, P.vector())
         x3, x4, x5, x6, x7 = x[2], x[3], x[4], x[5], x[6]
         assert xd[0] == pytest.approx(x6 * np.cos(x3), abs=1e-14)
         assert xd[1] == pytest.approx(x6 * np.sin(x3), abs=1e-14)
@@ -83,7 +83,7 @@ def test_input_gain_is_affine_part() -> None:
     for x, u in _random_points(5, seed=5):
         w = rng.normal(size=2)
         # f is affine in u: f(x, u + w) - f(x, u) = G(x) w.
-        np.testing.assert_allclose(f(x, u + w, P) - f(x, u, P), input_gain(x, P) @ w, atol=1e-12)
+        np.testing.assert_allclose(f(x, u + w, P.vector()) - f(x, u, P.vector()), input_gain(x, P.vector()) @ w, atol=1e-12)
 
 
 @pytest.mark.parametrize("sigma", [0.01, 0.05, 0.2, 0.7, 2.5])
@@ -99,7 +99,7 @@ def test_lean_for_turn_residual_and_sign(sigma: float, v: float) -> None:
     # The quasi-static lean is a rest point of row 5: phi_ddot = 0 with u = 0.
     delta = np.arctan(P.p * sigma)
     x = np.array([0.0, 0.0, 0.0, left, 0.0, v, delta])
-    assert abs(f(x, np.zeros(2), P)[4]) < 1e-11
+    assert abs(f(x, np.zeros(2), P.vector())[4]) < 1e-11
 
 
 def test_lean_small_angle_limit() -> None:
@@ -135,9 +135,9 @@ TERMS = [
 @pytest.mark.parametrize("params", TERMS, ids=["kappa", "lean_steer", "both", "both_other"])
 def test_jacobians_with_model_terms_match_central_differences(params: MotorcycleParams) -> None:
     for x, u in _random_points(25, seed=13):
-        A, B = jacobians(x, u, params)
-        A_fd = _fd(lambda z, u=u: f(z, u, params), x)
-        B_fd = _fd(lambda w, x=x: f(x, w, params), u)
+        A, B = jacobians(x, u, params.vector())
+        A_fd = _fd(lambda z, u=u: f(z, u, params.vector()), x)
+        B_fd = _fd(lambda w, x=x: f(x, w, params.vector()), u)
         np.testing.assert_allclose(A, A_fd, rtol=1e-6, atol=1e-7)
         np.testing.assert_allclose(B, B_fd, rtol=1e-6, atol=1e-7)
 
@@ -148,7 +148,7 @@ def test_model_terms_rows_and_affine_form(params: MotorcycleParams) -> None:
     chain rule; f = drift + G u holds (the phi_dot part of psi_ddot is drift)."""
     pp, rng = params, np.random.default_rng(4)
     for x, u in _random_points(20, seed=17):
-        xd = f(x, u, pp)
+        xd = f(x, u, pp.vector())
         x4, x5, x6, x7 = x[3], x[4], x[5], x[6]
         c4 = np.cos(x4) if pp.lean_steer else 1.0
         sigma = np.tan(x7) / (pp.p * c4)
@@ -162,8 +162,8 @@ def test_model_terms_rows_and_affine_form(params: MotorcycleParams) -> None:
         assert xd[2] == pytest.approx(x6 * sigma, rel=1e-13, abs=1e-13)
         assert xd[4] == pytest.approx(phi_ddot, rel=1e-12, abs=1e-12)
         w = rng.normal(size=2)
-        np.testing.assert_allclose(f(x, u + w, pp) - xd, input_gain(x, pp) @ w, atol=1e-12)
-        np.testing.assert_allclose(xd, drift(x, pp) + input_gain(x, pp) @ u, atol=1e-12)
+        np.testing.assert_allclose(f(x, u + w, pp.vector()) - xd, input_gain(x, pp.vector()) @ w, atol=1e-12)
+        np.testing.assert_allclose(xd, drift(x, pp.vector()) + input_gain(x, pp.vector()) @ u, atol=1e-12)
 
 
 @pytest.mark.parametrize("sigma", [0.05, 0.2, 0.7])
@@ -175,7 +175,7 @@ def test_lean_for_turn_with_model_terms(sigma: float, v: float) -> None:
     assert abs(lean_residual(phi, sigma, v, pp)) < 1e-12
     delta = np.arctan(pp.p * sigma * np.cos(phi))  # the lean-steer steering angle
     x = np.array([0.0, 0.0, 0.0, phi, 0.0, v, delta])
-    xd = f(x, np.zeros(2), pp)
+    xd = f(x, np.zeros(2), pp.vector())
     assert abs(xd[4]) < 1e-11 and xd[2] == pytest.approx(v * sigma, rel=1e-12)
 
 
@@ -234,8 +234,8 @@ def _seed_A(x: np.ndarray, u: np.ndarray, p: MotorcycleParams) -> np.ndarray:
 def test_defaults_are_bit_identical_to_the_seed_model(params: MotorcycleParams) -> None:
     assert params.kappa == 0.0 and params.lean_steer is False
     for x, u in _random_points(200, seed=23):
-        np.testing.assert_array_equal(f(x, u, params), _seed_f(x, u, params))
-        A, B = jacobians(x, u, params)
+        np.testing.assert_array_equal(f(x, u, params.vector()), _seed_f(x, u, params))
+        A, B = jacobians(x, u, params.vector())
         np.testing.assert_array_equal(A, _seed_A(x, u, params))
         np.testing.assert_array_equal(B, _seed_G(x, params))
     for sigma, v in ((0.05, 5.0), (-0.3, 12.0), (1e-4, 3.0)):

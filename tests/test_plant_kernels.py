@@ -19,7 +19,7 @@ from unimoto.harness.plants.motorcycle.plant import MujocoMotorcyclePlant
 from unimoto.harness.plants.unicycle import MujocoUnicyclePlant, wheel_speeds
 from unimoto.models.base import wrap_angle
 from unimoto.models.compiled.jit import njit
-from unimoto.models.compiled.npmath import arcsin, arctan2
+from unimoto.models.primitives import arcsin, arctan2
 
 
 @njit

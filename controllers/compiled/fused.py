@@ -23,7 +23,7 @@ from unimoto.controllers.compiled import hinf
 from unimoto.estimators.compiled import ekf, hinf_kf
 from unimoto.estimators.compiled.observability import unobservable_at
 from unimoto.models.base import FloatArray
-from unimoto.models.compiled import vehicles
+from unimoto.models import vehicles
 from unimoto.models.compiled.jit import njit
 
 DECIDED = 0

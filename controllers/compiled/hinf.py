@@ -24,7 +24,7 @@ from unimoto.controllers.compiled import riccati as cr
 from unimoto.controllers.hinf import HinfController, LqrController
 from unimoto.models.base import FloatArray, Reference
 from unimoto.models.belief import Belief
-from unimoto.models.compiled import vehicles
+from unimoto.models import vehicles
 from unimoto.models.compiled.jit import njit
 
 DONE = 0  # the kernel's result stands

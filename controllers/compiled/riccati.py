@@ -22,9 +22,9 @@ import numpy as np
 
 from unimoto.controllers import riccati as _python
 from unimoto.models.base import FloatArray
-from unimoto.models.compiled import lapack
+from unimoto.models import lapack
 from unimoto.models.compiled.jit import njit
-from unimoto.models.compiled.linalg import (
+from unimoto.models.linalg import (
     CHAR_N,
     CHAR_T,
     CHAR_V,

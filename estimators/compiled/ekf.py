@@ -15,9 +15,9 @@ from unimoto.estimators.compiled.propagation import propagate, selection, transi
 from unimoto.estimators.ekf import EKF
 from unimoto.models.base import FloatArray
 from unimoto.models.belief import Belief
-from unimoto.models.compiled import vehicles
+from unimoto.models import vehicles
 from unimoto.models.compiled.jit import njit
-from unimoto.models.compiled.linalg import inv_as_scipy
+from unimoto.models.linalg import inv_as_scipy
 
 
 @njit

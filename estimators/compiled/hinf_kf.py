@@ -14,9 +14,9 @@ from unimoto.estimators.compiled.propagation import propagate, selection, transi
 from unimoto.estimators.hinf_kf import HInfinityKF
 from unimoto.models.base import FloatArray
 from unimoto.models.belief import Belief
-from unimoto.models.compiled import vehicles
+from unimoto.models import vehicles
 from unimoto.models.compiled.jit import njit
-from unimoto.models.compiled.linalg import gesv
+from unimoto.models.linalg import gesv
 
 
 @njit

@@ -14,7 +14,7 @@ import numpy as np
 
 from unimoto.estimators.ekf import check_idx, meas_noise, process_noise
 from unimoto.models.base import FloatArray, Model
-from unimoto.models.compiled import vehicles
+from unimoto.models import vehicles
 
 
 class FilterInputs:

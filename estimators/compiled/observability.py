@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from unimoto.models.base import FloatArray
-from unimoto.models.compiled import vehicles
+from unimoto.models import vehicles
 from unimoto.models.compiled.jit import njit
 
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from unimoto.models.base import FloatArray
-from unimoto.models.compiled import vehicles
+from unimoto.models import vehicles
 from unimoto.models.compiled.jit import njit
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from unimoto.harness.plants.compiled.mjcalls import mj_kinematics, mj_step
 from unimoto.models.base import FloatArray
 from unimoto.models.compiled.jit import njit
-from unimoto.models.compiled.npmath import arcsin, arctan2, tan
+from unimoto.models.primitives import arcsin, arctan2, tan
 
 
 @njit

@@ -36,7 +36,7 @@ from unimoto.harness.plants.compiled.steps import (
 )
 from unimoto.models.base import FloatArray
 from unimoto.models.compiled.jit import njit
-from unimoto.models.compiled.npmath import arctan2
+from unimoto.models.primitives import arctan2
 
 __all__ = ["DECIDED", "REFUSED", "SAMPLED", "control_step", "keep", "view_args"]
 

@@ -1,8 +1,8 @@
-"""Small LAPACK-backed linear algebra for compiled kernels, in numpy's and scipy's forms.
+"""Small LAPACK-backed linear algebra for kernels, in numpy's and scipy's forms.
 
 Matrices are C-ordered numpy arrays; each wrapper copies its input into column-major order
-for LAPACK (models/compiled/lapack.py) and returns C-ordered results, as scipy's wrappers
-do, so the numbers are those the Python code gets from scipy.linalg.lapack.
+for LAPACK (models/lapack.py) and returns C-ordered results, as scipy's wrappers do, so the
+numbers are those scipy.linalg.lapack gives, on both backends.
 """
 
 from __future__ import annotations
@@ -12,46 +12,46 @@ import math
 import numpy as np
 
 from unimoto.models.base import FloatArray
-from unimoto.models.compiled import lapack
-from unimoto.models.compiled.jit import njit
+from unimoto.models import lapack
+from unimoto.models.kernel import kernel
 
 CHAR_N, CHAR_V, CHAR_U, CHAR_T, CHAR_E, CHAR_S = 78, 86, 85, 84, 69, 83  # option letters
 
 
-@njit
+@kernel
 def char(c: int) -> np.ndarray:
     a = np.empty(1, dtype=np.uint8)
     a[0] = c
     return a
 
 
-@njit
+@kernel
 def int32(v: int) -> np.ndarray:
     a = np.empty(1, dtype=np.int32)
     a[0] = v
     return a
 
 
-@njit
+@kernel
 def fortran(M: FloatArray) -> FloatArray:
     """A C-ordered buffer holding M in column-major order (its transpose, copied)."""
     return np.ascontiguousarray(M.T)
 
 
-@njit
+@kernel
 def alive(a: object, b: object, c: object) -> None:
     """Keeps the arrays whose addresses a LAPACK call took referenced until after the call
     (numba frees an array after its last use, which `a.ctypes.data` would be)."""
 
 
-@njit
+@kernel
 def fro(X: FloatArray) -> float:
     """Frobenius norm as `riccati._fro` takes it: sqrt(vdot(X, X)) (BLAS ddot)."""
     a = np.ascontiguousarray(X).ravel()
     return math.sqrt(np.vdot(a, a))
 
 
-@njit
+@kernel
 def schur(H: FloatArray) -> tuple[int, FloatArray, FloatArray, FloatArray, FloatArray, int]:
     """dgees (no sorting) of H (k x k), then dtrsen with the eigenvalues Re < 0 first.
 
@@ -98,7 +98,7 @@ def schur(H: FloatArray) -> tuple[int, FloatArray, FloatArray, FloatArray, Float
     return info[0], a.T.copy(), vs.T.copy(), wr, wi, m[0]
 
 
-@njit
+@kernel
 def gesv(A: FloatArray, Bm: FloatArray) -> tuple[int, FloatArray]:
     """X with A X = Bm (A (n x n), Bm (n x k)) by LAPACK dgesv; (info, X)."""
     n = A.shape[0]
@@ -117,7 +117,7 @@ def gesv(A: FloatArray, Bm: FloatArray) -> tuple[int, FloatArray]:
     return info[0], b.T.copy()
 
 
-@njit
+@kernel
 def positive_definite(M: FloatArray) -> bool:
     """True when the Cholesky factorization (dpotrf, upper) of symmetric M succeeds."""
     n = M.shape[0]
@@ -131,7 +131,7 @@ def positive_definite(M: FloatArray) -> bool:
     return info[0] == 0
 
 
-@njit
+@kernel
 def inv_as_scipy(S: FloatArray) -> FloatArray:
     """S^-1 as scipy.linalg.inv (1.17) computes it for a square S: the reciprocals when S
     is diagonal; Cholesky (dpotrf, dpotri on the upper triangle, mirrored) when it is exactly
@@ -178,7 +178,7 @@ def inv_as_scipy(S: FloatArray) -> FloatArray:
     return out
 
 
-@njit
+@kernel
 def eig_real_max(M: FloatArray) -> float:
     """The largest real part of the eigenvalues of M (n x n), by dgees without vectors
     (nan when the QR algorithm fails)."""
@@ -207,7 +207,7 @@ def eig_real_max(M: FloatArray) -> float:
     return np.max(wr)
 
 
-@njit
+@kernel
 def balance(H: FloatArray) -> tuple[int, FloatArray, FloatArray]:
     """(info, D^-1 H D, D) by dgebal with job "S" (scaling by powers of 2, no permutation),
     as scipy.linalg.lapack.dgebal(H, scale=1, permute=0)."""
@@ -227,7 +227,7 @@ def balance(H: FloatArray) -> tuple[int, FloatArray, FloatArray]:
     return info[0], a.T.copy(), scale
 
 
-@njit
+@kernel
 def cluster_condition(T: FloatArray, select: np.ndarray, lwork: int) -> float:
     """s of dtrsen job "E" (no Schur vectors): the reciprocal condition number of the
     eigenvalues of the quasi-triangular T (k x k) flagged in select, as

@@ -1,0 +1,186 @@
+"""One source, two backends: how an algorithm is written once and run compiled or as written.
+
+Every algorithm of the package (a model's f and Jacobians, the Riccati solve, a control
+law, a filter step, a plant step, a loop stage) is a plain Python function over numpy
+arrays and scalars, in the subset of Python that numba compiles, marked `@kernel`.
+Called from Python it runs as written: that is the *interpreted* backend, for debugging
+and for plugins. Referenced from a compiled entry (`Entry`), numba compiles it into that
+entry: the *compiled* backend. There is no second copy of any algorithm.
+
+Where the two backends must differ (numpy's SVML tan, the C library's pow, LAPACK and
+MuJoCo by address, the clock) a primitive has one name and two implementations
+(models/primitives.py): numba's `overload` picks the compiled one inside an entry.
+
+The disk cache (numba's `cache=True`) lives in a user cache folder, one sub-folder per
+hash of the package's sources (`sources_hash`): numba checks only the stamp of the file
+of the function it loads, not the files of the kernels compiled into it, so a change
+anywhere starts a fresh folder. The folder does not depend on where the package is
+installed (models/cache.py), so a second install of the same sources loads it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, Literal, TypeVar
+
+Backend = Literal["compiled", "interpreted"]
+BACKENDS: tuple[Backend, ...] = ("compiled", "interpreted")
+DEFAULT_BACKEND: Backend = "compiled"
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+# The folders that hold kernels (relative to the folder that holds models/, ...).
+SOURCE_FOLDERS = ("models", "controllers", "estimators", "harness/plants", "harness/pipeline")
+
+
+def user_cache_dir() -> Path:
+    """$XDG_CACHE_HOME/unimoto/numba, or ~/.cache/unimoto/numba."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "unimoto" / "numba"
+
+
+def package_root() -> Path:
+    """The folder holding models/, controllers/, ... (the source tree or the install)."""
+    return Path(__file__).resolve().parents[1]
+
+
+def sources_hash() -> str:
+    """A short hash of every source file of the folders that hold kernels (their names and
+    bytes)."""
+    root = package_root()
+    h = hashlib.sha256()
+    for folder in SOURCE_FOLDERS:
+        base = root / folder
+        if not base.is_dir():
+            continue
+        for f in sorted(base.rglob("*.py")):
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _choose_cache_dir() -> None:
+    """NUMBA_CACHE_DIR (read when numba is imported) unless the user set it."""
+    if "NUMBA_CACHE_DIR" not in os.environ:
+        os.environ["NUMBA_CACHE_DIR"] = str(user_cache_dir() / sources_hash())
+
+
+_choose_cache_dir()
+
+import numba  # noqa: E402  (after NUMBA_CACHE_DIR)
+from numba.extending import register_jitable  # noqa: E402
+
+from unimoto.models import cache as _cache  # noqa: E402
+
+_cache.install()
+
+
+def kernel(fn: F) -> F:
+    """Mark fn as an algorithm of the one source and return it unchanged.
+
+    From Python, fn runs as written (the interpreted backend). Inside a compiled entry
+    numba compiles it, with the kernels it calls, into that entry.
+    """
+    register_jitable(fn)
+    return fn
+
+
+def cache_dir() -> str:
+    """Where this process's compiled entries are cached."""
+    return str(getattr(numba.config, "CACHE_DIR", "") or "")
+
+
+class Entry:
+    """A kernel the loop calls from Python, on either backend.
+
+    `entry.run(backend)` is the function to call: the kernel itself (interpreted), or its
+    numba compilation (compiled; made at the first call, loaded from the disk cache when
+    it is there). The first compiled call of a process that has to compile shows, on
+    stderr, what it compiles and for how long.
+    """
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        self.fn = fn
+        self.name = f"{fn.__module__.removeprefix('unimoto.')}.{fn.__qualname__}"
+        self._jit: Any = None
+        self._ready = False
+
+    def run(self, backend: Backend) -> Callable[..., Any]:
+        """The function that runs this entry on `backend`."""
+        if backend == "interpreted":
+            return self.fn
+        if self._jit is None:
+            self._jit = numba.njit(cache=True, fastmath=False, error_model="numpy")(self.fn)
+        if not self._ready:
+            return self._first_call
+        return self._jit  # type: ignore[no-any-return]
+
+    def _first_call(self, *args: Any) -> Any:
+        """The compiled entry's first call: compile (or load) it, with a progress line."""
+        with _Progress(self.name):
+            out = self._jit(*args)
+        self._ready = True
+        return out
+
+    @property
+    def compiled_signatures(self) -> int:
+        """How many signatures of this entry this process compiled or loaded."""
+        return 0 if self._jit is None else len(self._jit.signatures)
+
+    @property
+    def cache_misses(self) -> int:
+        """How many of them were compiled (not found in the disk cache)."""
+        return 0 if self._jit is None else sum(self._jit.stats.cache_misses.values())
+
+
+def entry(fn: F) -> Entry:
+    """The `Entry` of the kernel fn (marked `@kernel` too, so other kernels may call it)."""
+    kernel(fn)
+    return Entry(fn)
+
+
+class _Progress:
+    """A line on stderr while a compile takes longer than a second: what, and how long."""
+
+    DELAY_S = 1.0
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self._done = threading.Event()
+        self._shown = False
+        self._t0 = 0.0
+
+    def __enter__(self) -> _Progress:
+        self._t0 = time.perf_counter()
+        self._thread = threading.Thread(target=self._tick, daemon=True)
+        self._thread.start()
+        return self
+
+    def _tick(self) -> None:
+        tty = sys.stderr.isatty()
+        while not self._done.wait(self.DELAY_S if not self._shown else 1.0):
+            s = time.perf_counter() - self._t0
+            if not self._shown:
+                print(
+                    f"unimoto: compiling {self.name} (once; cached in {cache_dir()})",
+                    file=sys.stderr,
+                    flush=True,
+                    end="" if tty else "\n",
+                )
+                self._shown = True
+            elif tty:
+                print(f"\runimoto: compiling {self.name}: {s:.0f} s", end="", file=sys.stderr)
+
+    def __exit__(self, *exc: object) -> None:
+        self._done.set()
+        self._thread.join()
+        if self._shown:
+            s = time.perf_counter() - self._t0
+            lead = "\r" if sys.stderr.isatty() else ""
+            print(f"{lead}unimoto: compiled {self.name} in {s:.1f} s", file=sys.stderr, flush=True)
