@@ -1,37 +1,42 @@
 """The loop: plant -> sensors -> estimator -> controller -> plant, at the control rate.
 
-`simulate` runs one built scenario and returns a frozen `LoopResult`. Each control step
-is the same handful of stages (README.md, Layout):
+`simulate` runs one built scenario and returns a frozen `LoopResult`. Each control step is
+the five stages of harness/pipeline/stages.py, written once as kernels:
 
-    sample    record the true state, the reference and the plant's poses at t_k
-    check     end the run if the plant failed, the vehicle left the path or a signal came
+    sample    record the true state and the plant's poses at t_k
+    check     end the run if the plant failed or the vehicle left the path
     estimate  measure, update the filter, check observability (or hand on the truth)
     control   the controller's input, with its per-step diagnostics
     advance   hold the input (plus input noise) on the plant for one period, then predict
 
-A stage that ends the run returns a `Failure` (a status and a reason); an exception of a
-known kind raised inside a stage is turned into one by `failure_of`. No decision depends on
-the wording of a message.
+When every stage is built in, a step is one call of `step.control_step` (compiled, or run
+as written on the interpreted backend). When the controller or the estimator is a Python
+plugin, the same stage kernels run one by one around it (`_Stages`). A stage that ends the
+run returns a code; `failure_of_step` turns it into a typed `Failure` (status, reason,
+time) at the step where it happened. A plugin's exception of a known kind is turned into
+one by `failure_of`. No decision depends on the wording of a message.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 
-from unimoto.estimators.observability import unobservable_states
-from unimoto.harness import compiled, fused
 from unimoto.harness.build import Setup
 from unimoto.harness.output.arrays import RunArrays
+from unimoto.harness.pipeline import codes, records, stages
+from unimoto.harness.pipeline.log import Log, log_of
+from unimoto.harness.pipeline.step import STEP
 from unimoto.harness.plugins import ControllerPlugin, DiagnosticSeries, EstimatorPlugin, PluginError
 from unimoto.harness.references.table import TabulatedReference
 from unimoto.harness.scenario import Scenario
 from unimoto.models.belief import Belief
 from unimoto.models.errors import EstimatorError, RiccatiInfeasible
+from unimoto.models.kernel import DEFAULT_BACKEND, Backend, entry
 
 # Position error [m] beyond which a run is called diverged.
 DIVERGED_POSITION_M = 100.0
@@ -73,7 +78,8 @@ class LoopResult:
         most checked steps, and the fraction of steps each state was unobservable.
     singular_events: the flatness controller's guarded singular steps (None for others).
     loop_wall_s / stage_s: wall time of the loop and of its stages [s].
-    compiled: the parts that ran compiled (harness/compiled.py); () on the reference path.
+    backend: "compiled" or "interpreted" (models/kernel.py); fused: whether every stage
+        was built in (one call a step) or a plugin ran between the stages.
     """
 
     arrays: RunArrays
@@ -82,7 +88,8 @@ class LoopResult:
     singular_events: int | None
     loop_wall_s: float
     stage_s: dict[str, float]
-    compiled: tuple[str, ...] = ()
+    backend: Backend = DEFAULT_BACKEND
+    fused: bool = True
 
     @property
     def status(self) -> Status:
@@ -94,7 +101,7 @@ class LoopResult:
 
 
 def failure_of(exc: Exception, t: float) -> Failure:
-    """The Failure of a known exception raised by a stage at time t [s]."""
+    """The Failure of a known exception raised by a plugin's stage at time t [s]."""
     if isinstance(exc, RiccatiInfeasible):
         return Failure("infeasible", str(exc), t)
     if isinstance(exc, PluginError):
@@ -114,45 +121,32 @@ RUN_FAILURES = (
 )
 
 
-@dataclass
-class _Observability:
-    """Running record of the observability rank test (one per estimated step)."""
-
-    n: int
-    names: tuple[str, ...]
-    rank_min: int = 0
-    checks: int = 0
-    steps: dict[str, int] = field(default_factory=dict)
-
-    def add(self, missing: tuple[str, ...]) -> None:
-        self.rank_min = min(self.rank_min, self.n - len(missing))
-        self.checks += 1
-        for name in missing:
-            self.steps[name] = self.steps.get(name, 0) + 1
-
-    def summary(self) -> dict[str, Any]:
-        c = self.checks
-        counts = {n: self.steps.get(n, 0) for n in self.names}
-        return {
-            "rank_min": int(self.rank_min),
-            # States unobservable at most of the checked steps (a configuration that cannot
-            # see them), and the fraction of steps each state was unobservable.
-            "unobservable": [n for n, k in counts.items() if c and k > c / 2],
-            "unobservable_fraction": {n: k / c for n, k in counts.items() if c and k},
-        }
+def observability_summary(names: tuple[str, ...], counts: np.ndarray) -> dict[str, Any]:
+    """The observability record of a run: counts (n + 2,) the steps each state was
+    unobservable, the smallest rank seen, the steps tested."""
+    n = len(names)
+    checks = int(counts[n + 1])
+    steps = {nm: int(counts[i]) for i, nm in enumerate(names)}
+    return {
+        "rank_min": int(counts[n]),
+        # States unobservable at most of the checked steps (a configuration that cannot
+        # see them), and the fraction of steps each state was unobservable.
+        "unobservable": [nm for nm, c in steps.items() if checks and c > checks / 2],
+        "unobservable_fraction": {nm: c / checks for nm, c in steps.items() if checks and c},
+    }
 
 
-class _Run:
-    """The mutable state of one run of the loop; its methods are the stages."""
+class _Loop:
+    """One run: its records, arrays and the Python side of its steps."""
 
-    def __init__(self, scn: Scenario, setup: Setup, stop: StopFlag | None) -> None:
-        self.scn, self.setup, self.stop = scn, setup, stop
+    def __init__(self, scn: Scenario, setup: Setup, backend: Backend, stop: StopFlag | None):
+        self.scn, self.setup, self.backend, self.stop = scn, setup, backend, stop
         model, plant = setup.model, setup.plant
         self.dt = 1.0 / scn.controller.rate_hz
         self.n_steps = int(round(scn.duration / self.dt))
         self.ref = TabulatedReference(setup.reference, dt=self.dt, n_steps=self.n_steps)  # type: ignore[arg-type]
-        est = setup.estimator
-        self.arrays = RunArrays.allocate(
+        est, ctrl = setup.estimator, setup.controller
+        self.arrays = a = RunArrays.allocate(
             self.n_steps,
             model.state_names,
             model.input_names,
@@ -160,133 +154,234 @@ class _Run:
             angle_states=model.angle_states,
             n_bodies=len(plant.body_names),
         )
-        self.arrays.body_names = plant.body_names
-        self.arrays.geoms = plant.geoms
-        self._allocate_checks()
-        # The prediction the next update starts from (the reset belief, then each predict's).
-        self.prior: Belief | None = None
+        a.body_names = plant.body_names
+        a.geoms = plant.geoms
+        riccati = records.is_riccati(ctrl, model.n)
+        estimate = est is not None and setup.sensors is not None
+        a.allocate_checks(estimate=estimate, riccati=riccati, limits=plant.at_limit() is not None)
+        if riccati:
+            L = getattr(ctrl, "L", None)
+            a.ctrl_Q = np.array(ctrl.Q, dtype=np.float64)  # type: ignore[attr-defined]
+            a.ctrl_L = None if L is None else np.array(L, dtype=np.float64)
+        if estimate:
+            assert setup.sensors is not None
+            a.meas_std = setup.sensors.noise_std_by_state(model.n)
+        t = np.arange(self.n_steps + 1, dtype=np.float64) * self.dt
+        a.x_ref[:], a.u_ref[:] = self.ref.rows(t)
+        lead = records.feedforward_lead(ctrl)
+        u_ff = a.u_ref if lead == 0.0 else self.ref.rows(t + lead)[1]
+        self.log = log_of(a, u_ff, records.flat_rows(ctrl, self.ref, t))
         seeds = np.random.SeedSequence(scn.seed).spawn(3)
-        self.rng_sensors = np.random.default_rng(seeds[0])
-        self.rng_disturbance = np.random.default_rng(seeds[1])
-        self.rng_odometry = np.random.default_rng(seeds[2])
+        self.sensors = records.sensors_record(
+            setup.sensors, self.n_steps, np.random.default_rng(seeds[0]),
+            np.random.default_rng(seeds[2]),
+        )  # fmt: skip
         noise = scn.disturbance.input_noise_std
-        self.input_noise = None if noise is None else np.asarray(noise)
-        # Rows of the identity for the measured states: the C of the observability check.
-        sensors = setup.sensors
-        self.C_measured = np.eye(model.n)[sensors.idx if sensors is not None else []]
-        self.obs = _Observability(model.n, model.state_names, rank_min=model.n)
-        # The compiled twin of the observability test (None: the Python one).
-        self.unobservable: Callable[[np.ndarray, np.ndarray], tuple[str, ...]] | None = None
-        self.spent = dict.fromkeys(
-            ("plant_s", "estimator_s", "observability_s", "controller_s"), 0.0
+        u_noise = np.zeros((self.n_steps, model.m))
+        if noise is not None:
+            rng = np.random.default_rng(seeds[1])
+            u_noise = rng.standard_normal((self.n_steps, model.m)) * np.asarray(noise)
+        C = np.eye(model.n)[setup.sensors.idx if setup.sensors is not None else []]
+        self.run = stages.Run(
+            code=model.code,
+            prm=model.prm,
+            dt=self.dt,
+            bound=DIVERGED_POSITION_M,
+            C_obs=np.ascontiguousarray(C),
+            obs_counts=np.zeros(model.n + 2, dtype=np.int64),
+            u_prev=np.zeros(model.m),
+            u_noise=u_noise,
+            noisy=noise is not None,
+            spent=np.zeros(4),
+            ts=np.zeros(2, dtype=np.int64),
         )
+        self.run.obs_counts[model.n] = model.n
         self.count = 0
-        self.plant_kernel = False  # the fused loop stepped the plant in its whole-step kernel
-        # A stop flag is honoured from this step on (a rerun of a refused fused run: `resume`).
-        self.stop_from = 0
-        self.stop_seen: int | None = None  # the step at which the fused loop saw the flag
-        self.u_prev = np.zeros(model.m)
         # A plugin's own per-step diagnostics, one series per name.
-        n = self.n_steps + 1
-        ctrl = setup.controller
+        N = self.n_steps + 1
         self.ctrl_diag = (
-            DiagnosticSeries("controller", ctrl.name, n)
+            DiagnosticSeries("controller", ctrl.name, N)
             if isinstance(ctrl, ControllerPlugin)
             else None
         )
         self.est_diag = (
-            DiagnosticSeries("estimator", est.name, n) if isinstance(est, EstimatorPlugin) else None
+            DiagnosticSeries("estimator", est.name, N) if isinstance(est, EstimatorPlugin) else None
         )
+        self.filt: Any = None
+        self.ctrl: Any = None
 
-    def _allocate_checks(self) -> None:
-        """Arrays for the consistency check (with an estimator) and the attenuation check
-        (with a Riccati controller: one that has a Q), and their static inputs."""
-        model, a, ctrl = self.setup.model, self.arrays, self.setup.controller
-        Q = getattr(ctrl, "Q", None)
-        riccati = isinstance(Q, np.ndarray) and Q.shape == (model.n, model.n)
-        estimate = self.setup.estimator is not None and self.setup.sensors is not None
-        limits = self.setup.plant.at_limit() is not None
-        a.allocate_checks(estimate=estimate, riccati=riccati, limits=limits)
-        if riccati:
-            L = getattr(ctrl, "L", None)
-            a.ctrl_Q = np.array(Q, dtype=np.float64)
-            a.ctrl_L = None if L is None else np.array(L, dtype=np.float64)
-        if estimate:
-            assert self.setup.sensors is not None
-            a.meas_std = self.setup.sensors.noise_std_by_state(model.n)
-
-    def timed(self, stage: str, call: Callable[[], Any]) -> Any:
-        c0 = time.perf_counter()
-        try:
-            return call()
-        finally:
-            self.spent[stage] += time.perf_counter() - c0
+    # -- start and finish
 
     def start(self) -> None:
         """Reset plant, controller and estimator at the reference's start plus initial_error."""
-        model, scn = self.setup.model, self.scn
-        x_ref0 = np.asarray(self.ref.state(0.0), dtype=np.float64)
-        u0 = np.asarray(self.ref.input(0.0), dtype=np.float64)
+        model, scn, setup = self.setup.model, self.scn, self.setup
+        x_ref0 = np.array(self.arrays.x_ref[0], dtype=np.float64)
+        u0 = np.array(self.arrays.u_ref[0], dtype=np.float64)
         x0 = x_ref0.copy()
         for name, off in scn.initial_error.items():
             x0[model.index(name)] += off
-        self.setup.plant.reset(x0, u0)
-        self.setup.controller.reset(u0)
-        if self.setup.estimator is not None:
+        setup.plant.backend = self.backend  # type: ignore[attr-defined]
+        setup.plant.reset(x0, u0)
+        setup.controller.reset(u0)
+        belief = None
+        if setup.estimator is not None:
             P0 = np.eye(model.n) * scn.estimator.initial_std**2
-            self.prior = _belief_or_none(self.setup.estimator.reset(x_ref0, P0))
-        self.u_prev = u0
+            b = setup.estimator.reset(x_ref0, P0)
+            belief = b if isinstance(b, Belief) else None
+        self.run.u_prev[:] = u0
+        self.filt = records.filter_record(setup.estimator, belief, model.n, self.dt)
+        self.ctrl = records.controller_record(setup.controller, model)
 
-    def sample(self, k: int, t: float) -> np.ndarray:
-        """Record sample k at t: the true state, the reference, velocity and body poses."""
-        plant, a = self.setup.plant, self.arrays
-        x = plant.state()
-        a.t[k] = t
-        a.x[k] = x
-        a.x_ref[k] = self.ref.state(t)
-        a.u_ref[k] = self.ref.input(t)
-        a.vel[k] = plant.planar_velocity()
-        poses = plant.body_poses()
-        if poses is not None and a.body_pos is not None and a.body_quat is not None:
-            a.body_pos[k], a.body_quat[k] = poses
-        self.count = k + 1
-        return x
+    def finish(self) -> RunArrays:
+        """The arrays of the steps reached, the last sample's input and estimate filled in."""
+        a, count, model, est = self.arrays, self.count, self.setup.model, self.setup.estimator
+        # The last sample carries the state only; its input is held from the step before.
+        if count and not np.all(np.isfinite(a.u[count - 1])):
+            a.u[count - 1] = a.u[count - 2] if count > 1 else a.u_ref[count - 1]
+        if est is not None and count and a.x_hat is not None and a.vel_hat is not None:
+            try:
+                b = records.belief_of(self.filt) or est.belief
+            except PluginError:  # the run has ended with it already: keep what was recorded
+                b = Belief(a.x_hat[count - 1], np.zeros((model.n, model.n)))
+            if not np.all(np.isfinite(a.x_hat[count - 1])):
+                a.x_hat[count - 1] = b.x
+                if b.velocity is not None:
+                    a.vel_hat[count - 1] = b.velocity
+                elif count > 1:
+                    a.vel_hat[count - 1] = model.f(b.x, a.u[count - 1])[:2]
+        for series in (self.ctrl_diag, self.est_diag):
+            if series is not None:
+                a.diagnostics.update(
+                    {f"{series.role}.{k}": v for k, v in series.trimmed(count).items()}
+                )
+        return a.trimmed(count)
 
-    def check(self, k: int, t: float, x: np.ndarray) -> Failure | None:
-        """A plant failure, a vehicle far off its path, or a signal ends the run."""
-        why = self.setup.plant.failure()
-        if why is not None:
+    # -- the steps
+
+    def contacts(self) -> np.ndarray:
+        contacts = getattr(self.setup.plant, "contacts", None)
+        return contacts() if contacts is not None else _NO_CONTACTS
+
+    def failure_of_step(self, k: int, code: int, f1: float, f2: float) -> Failure:
+        """The Failure of a stage's code at step k (harness/pipeline/codes.py)."""
+        t = k * self.dt
+        if code == codes.PLANT:
+            describe = getattr(self.setup.plant, "describe_failure", None)
+            from unimoto.harness.plants.failures import plant_failure
+
+            why = (describe or plant_failure)(int(f1), f2)
+            assert why is not None
             return Failure(why.status, why.reason, t)
-        pos_err = np.hypot(*(x[:2] - self.arrays.x_ref[k][:2]))
-        if not pos_err < DIVERGED_POSITION_M:
-            return Failure("diverged", f"position error {pos_err:.3g} m", t)
-        if k >= self.stop_from and self.stop is not None and self.stop.signum is not None:
-            return Failure("interrupted", f"stopped by signal {self.stop.signum}", t)
+        if code == codes.DIVERGED:
+            return Failure("diverged", f"position error {f1:.3g} m", t)
+        if code == codes.ESTIMATE_NOT_FINITE:
+            return Failure("diverged", f"the {self.scn.estimator.kind} estimate is not finite", t)
+        if code == codes.INPUT_NOT_FINITE:
+            return Failure("diverged", "controller returned a non-finite input", t)
+        if code == codes.CONTROLLER:
+            return failure_of(records.controller_error(self.setup.controller, f1, f2), t)
+        if code == codes.FILTER:
+            return failure_of(records.filter_error(self.setup.estimator, f1), t)
+        raise ValueError(f"unknown stage code {code}")
+
+    def fused_steps(self, bar: Any) -> Failure | None:
+        """Every step one call of `control_step`."""
+        step = STEP.run(self.backend)
+        p, s, f, c, log, run = self.setup.plant.record, self.sensors, self.filt, self.ctrl, self.log, self.run  # type: ignore[attr-defined]
+        stop, n = self.stop, self.n_steps
+        for k in range(n + 1):
+            stop_now = stop is not None and stop.signum is not None
+            code, f1, f2 = step(k, stop_now or k == n, self.contacts(), p, s, f, c, log, run)
+            self.count = k + 1
+            if code == codes.SAMPLED:
+                if stop_now:
+                    assert stop is not None
+                    return Failure("interrupted", f"stopped by signal {stop.signum}", k * self.dt)
+                return None
+            if code != codes.GO:
+                return self.failure_of_step(k, code, f1, f2)
+            if bar is not None:
+                bar.update(1)
         return None
 
-    def resume(self) -> int:
-        """The step from which the stage loop's rerun of this refused fused run honours a
-        stop flag: where the fused loop saw it, else the step after the last one it took
-        (the signal came during it), so the rerun stops where this run would have; 0 while
-        no signal is pending (one that comes during the rerun stops it at once)."""
-        if self.stop is None or self.stop.signum is None:
-            return 0
-        return self.stop_seen if self.stop_seen is not None else self.count
+    def staged_steps(self, bar: Any) -> Failure | None:
+        """Every step stage by stage, a plugin's Python between the stage kernels."""
+        run_ = self.run
+        stage = _Stages(self.backend)
+        p, s, f, c, log = self.setup.plant.record, self.sensors, self.filt, self.ctrl, self.log  # type: ignore[attr-defined]
+        stop, n, setup = self.stop, self.n_steps, self.setup
+        est, ctrl = setup.estimator, setup.controller
+        a = self.arrays
+        for k in range(n + 1):
+            t = k * self.dt
+            stage.sample(k, p, log, t)
+            self.count = k + 1
+            code, f1, f2 = stage.check(k, p, log, self.contacts(), run_)
+            if code != codes.GO:
+                return self.failure_of_step(k, code, f1, f2)
+            if stop is not None and stop.signum is not None:
+                return Failure("interrupted", f"stopped by signal {stop.signum}", t)
+            if k == n:
+                return None
+            # estimate
+            c0 = time.perf_counter()
+            if est is not None and f is None:  # a plugin estimator
+                belief = self._plugin_estimate(k, stage)
+                if isinstance(belief, Failure):
+                    return belief
+            elif est is not None:
+                code, f1, f2 = stage.estimate(k, f, s, log, run_)
+                if code != codes.GO:
+                    return self.failure_of_step(k, code, f1, f2)
+                belief = Belief(f.x.copy(), f.P.copy())
+            else:
+                belief = Belief.exact(a.x[k].copy(), velocity=a.vel[k].copy())
+            c1 = time.perf_counter()
+            run_.spent[stages.ESTIMATOR_S] += c1 - c0
+            # control
+            if c is None:
+                failed = self._plugin_control(k, t, belief)
+                if failed is not None:
+                    return failed
+            else:
+                fb = f if f is not None else records.belief_record(belief, a.vel[k])
+                code, f1, f2 = stage.control(k, c, fb, log, run_)
+                if code != codes.GO:
+                    return self.failure_of_step(k, code, f1, f2)
+            c2 = time.perf_counter()
+            run_.spent[stages.CONTROLLER_S] += c2 - c1
+            # advance and predict
+            stage.advance(k, p, log, run_)
+            c3 = time.perf_counter()
+            run_.spent[stages.PLANT_S] += c3 - c2
+            if est is not None and f is None:
+                assert est is not None
+                u_pred = stage.prediction_input(k, p, s, log.u[k].copy())
+                b = est.predict(u_pred, self.dt)
+                self.prior = b if isinstance(b, Belief) else None
+            elif est is not None:
+                code, f1 = stage.predict(k, p, f, s, log, run_)
+                if code != codes.GO:
+                    return self.failure_of_step(k, code, f1, 0.0)
+            run_.spent[stages.ESTIMATOR_S] += time.perf_counter() - c3
+            if bar is not None:
+                bar.update(1)
+        return None
 
-    def estimate(self, k: int, t: float, x: np.ndarray) -> Belief | Failure:
-        """The belief the controller acts on: the filter's after this step's measurement, or
-        the true state when no estimator runs."""
-        est, sensors, a = self.setup.estimator, self.setup.sensors, self.arrays
-        if est is None:
-            return Belief.exact(x, velocity=a.vel[k])
-        assert sensors is not None and a.x_hat is not None and a.vel_hat is not None
-        z, idx = sensors.measure(x, k, self.rng_sensors)
+    prior: Belief | None = None
+
+    def _plugin_estimate(self, k: int, stage: _Stages) -> Belief | Failure:
+        """A plugin estimator's update of step k, recorded as a built-in one's."""
+        est, a, log = self.setup.estimator, self.arrays, self.log
+        assert est is not None and a.x_hat is not None and a.vel_hat is not None
+        z, idx = stage.measure(k, self.sensors, log.x[k])
         if a.P_hat is not None and a.z_meas is not None:  # what NIS needs: prior, z
-            if self.prior is not None:
-                a.x_prior[k] = self.prior.x  # type: ignore[index]
-                a.P_prior[k] = self.prior.P  # type: ignore[index]
+            prior = self.prior if k else self._reset_belief
+            if prior is not None:
+                a.x_prior[k] = prior.x  # type: ignore[index]
+                a.P_prior[k] = prior.P  # type: ignore[index]
             a.z_meas[k, idx] = z
-        belief: Belief = self.timed("estimator_s", lambda: est.update(z, idx))
+        belief: Belief = est.update(z, idx)
         a.x_hat[k] = belief.x
         if a.P_hat is not None:
             a.P_hat[k] = belief.P
@@ -295,24 +390,18 @@ class _Run:
         if belief.velocity is not None:
             a.vel_hat[k] = belief.velocity
         if not np.all(np.isfinite(belief.x)):
-            return Failure("diverged", f"the {self.scn.estimator.kind} estimate is not finite", t)
-        model, fast_test = self.setup.model, self.unobservable
-
-        def observability() -> tuple[str, ...]:
-            if fast_test is not None:
-                return fast_test(belief.x, self.u_prev)
-            A, _ = model.jacobians(belief.x, self.u_prev)
-            return unobservable_states(A, self.C_measured, model.state_names)
-
-        self.obs.add(self.timed("observability_s", observability))
+            return Failure("diverged", f"the {self.scn.estimator.kind} estimate is not finite", k * self.dt)
+        c0 = time.perf_counter()
+        stage.observe(np.ascontiguousarray(belief.x, dtype=np.float64), self.run)
+        self.run.spent[stages.OBSERVABILITY_S] += time.perf_counter() - c0
         return belief
 
-    def control(self, k: int, t: float, belief: Belief) -> np.ndarray | Failure:
-        """The controller's input at t and its diagnostics (rho used, feasibility, time)."""
+    _reset_belief: Belief | None = None
+
+    def _plugin_control(self, k: int, t: float, belief: Belief) -> Failure | None:
+        """A plugin controller's input at step k, with its diagnostics."""
         ctrl, a = self.setup.controller, self.arrays
-        u = self.timed(
-            "controller_s", lambda: np.asarray(ctrl(t, belief, self.ref), dtype=np.float64)
-        )
+        u = np.asarray(ctrl(t, belief, self.ref), dtype=np.float64)
         info = ctrl.info
         if self.ctrl_diag is not None and isinstance(ctrl, ControllerPlugin):
             self.ctrl_diag.record(k, ctrl.last_diagnostics)
@@ -331,142 +420,88 @@ class _Run:
             # Filters on the paper's state carry no velocity: the one the estimate and
             # the applied input imply (Figs. 7.9 / 7.20 compare it with the truth).
             a.vel_hat[k] = self.setup.model.f(belief.x, u)[:2]
-        return u
-
-    def advance(self, k: int, u: np.ndarray) -> None:
-        """Hold u (plus input noise) on the plant for one period; then the filter predicts
-        with the input its sensors report (odometry) or the commanded one."""
-        plant, est, sensors = self.setup.plant, self.setup.estimator, self.setup.sensors
-        u_applied = u
-        if self.input_noise is not None:
-            u_applied = u + self.rng_disturbance.standard_normal(len(u)) * self.input_noise
-        self.timed("plant_s", lambda: plant.advance(u_applied, self.dt))
-        if self.arrays.at_limit is not None:
-            lim = plant.at_limit()
-            if lim is not None:
-                self.arrays.at_limit[k] = lim
-        if est is not None:
-            assert sensors is not None
-            u_pred = sensors.input_for_prediction(u, plant.measured_input(), k, self.rng_odometry)
-            self.prior = _belief_or_none(
-                self.timed("estimator_s", lambda: est.predict(u_pred, self.dt))
-            )
-        self.u_prev = u
-
-    def step(self, k: int) -> Failure | None:
-        """One control step k: sample, check, and (before the last sample) act."""
-        t = k * self.dt
-        x = self.sample(k, t)
-        failed = self.check(k, t, x)
-        if failed is not None or k == self.n_steps:
-            return failed
-        belief = self.estimate(k, t, x)
-        if isinstance(belief, Failure):
-            return belief
-        u = self.control(k, t, belief)
-        if isinstance(u, Failure):
-            return u
-        self.advance(k, u)
         return None
 
-    def finish(self) -> RunArrays:
-        """The arrays of the steps reached, the last sample's input and estimate filled in."""
-        a, count, model, est = self.arrays, self.count, self.setup.model, self.setup.estimator
-        # The last sample carries the state only; its input is held from the step before.
-        if count and not np.all(np.isfinite(a.u[count - 1])):
-            a.u[count - 1] = a.u[count - 2] if count > 1 else a.u_ref[count - 1]
-        if est is not None and count and a.x_hat is not None and a.vel_hat is not None:
-            try:
-                b = est.belief
-            except PluginError:  # the run has ended with it already: keep what was recorded
-                b = Belief(a.x_hat[count - 1], np.zeros((model.n, model.n)))
-            if not np.all(np.isfinite(a.x_hat[count - 1])):
-                a.x_hat[count - 1] = b.x
-                if b.velocity is not None:
-                    a.vel_hat[count - 1] = b.velocity
-                elif count > 1:
-                    a.vel_hat[count - 1] = model.f(b.x, a.u[count - 1])[:2]
-        for series in (self.ctrl_diag, self.est_diag):
-            if series is not None:
-                a.diagnostics.update(
-                    {f"{series.role}.{k}": v for k, v in series.trimmed(count).items()}
-                )
-        return a.trimmed(count)
+
+_NO_CONTACTS = np.zeros((0, 2), dtype=np.int32)
+
+
+class _Stages:
+    """The stage kernels on a backend, for the steps a plugin takes part in."""
+
+    def __init__(self, backend: Backend) -> None:
+        for name, e in _STAGE_ENTRIES.items():
+            setattr(self, name, e.run(backend))
+
+    sample: Callable[..., Any]
+    check: Callable[..., Any]
+    measure: Callable[..., Any]
+    estimate: Callable[..., Any]
+    observe: Callable[..., Any]
+    control: Callable[..., Any]
+    advance: Callable[..., Any]
+    prediction_input: Callable[..., Any]
+    predict: Callable[..., Any]
+
+
+_STAGE_ENTRIES = {
+    name: entry(getattr(stages, name))
+    for name in (
+        "sample", "check", "measure", "estimate", "observe", "control", "advance",
+        "prediction_input", "predict",
+    )
+}  # fmt: skip
 
 
 def simulate(
-    scn: Scenario, setup: Setup, *, stop: StopFlag | None = None, progress: bool = False
+    scn: Scenario,
+    setup: Setup,
+    *,
+    backend: Backend = DEFAULT_BACKEND,
+    stop: StopFlag | None = None,
+    progress: bool = False,
 ) -> LoopResult:
-    """Run the loop of one built scenario to its duration or its first failure.
-
-    The built-in parts run as their compiled twins unless the reference path is asked for
-    (harness/compiled.py); plugins and parts without a twin run their Python code. Where
-    every part has a twin the fused loop runs the steps (harness/fused.py); a run it does
-    not decide runs again here, stage by stage, from the start.
-    """
-    fast = compiled.apply(setup)
-    setup = fast.setup
+    """Run the loop of one built scenario to its duration or its first failure, on
+    `backend` ("compiled" or "interpreted": the same kernels, models/kernel.py)."""
     wall0 = time.perf_counter()
-    run: _Run | None = None
-    failure: Failure | None = None
-    resume = 0
-    parts = fast.parts
-    if fast.parts and fused.eligible(setup):
-        run = _Run(scn, setup, stop)
-        bar = _progress_bar(run.n_steps, scn.name or "run") if progress else None
-        try:
-            run.start()
-            failure = fused.run_fused(run, bar)
-            parts = (*fast.parts, "loop")
-        except fused.Refused:
-            resume = run.resume()
-            run = None  # the stage loop runs it again from the start
-        finally:
-            if bar is not None:
-                bar.close()
-    if run is None:
-        run = _Run(scn, setup, stop)
-        run.stop_from = resume
-        run.unobservable = fast.unobservable
-        failure = _stage_loop(run, progress)
-    loop_wall = time.perf_counter() - wall0
-    if getattr(setup.plant, "compiled", False) is True or run.plant_kernel:
-        parts = (*parts, "plant")
-    singular = getattr(setup.controller, "singular_events", None)
-    return LoopResult(
-        arrays=run.finish(),
-        failure=failure,
-        observability=run.obs.summary() if setup.estimator is not None else None,
-        singular_events=int(singular()) if callable(singular) else None,
-        loop_wall_s=loop_wall,
-        stage_s=run.spent,
-        compiled=parts,
-    )
-
-
-def _stage_loop(run: _Run, progress: bool) -> Failure | None:
-    """The stages of every control step of `run`, to its duration or first failure."""
-    bar = _progress_bar(run.n_steps, run.scn.name or "run") if progress else None
+    loop = _Loop(scn, setup, backend, stop)
+    fused = records.all_built_in(setup)
+    bar = _progress_bar(loop.n_steps, scn.name or "run") if progress else None
     failure: Failure | None = None
     try:
-        run.start()  # a plugin's reset may raise: a failure at t = 0
-        for k in range(run.n_steps + 1):
-            failure = run.step(k)
-            if failure is not None:
-                break
-            if bar is not None and k < run.n_steps:
-                bar.update(1)
+        loop.start()  # a plugin's reset may raise: a failure at t = 0
+        if setup.estimator is not None and loop.filt is None:
+            b = setup.estimator.belief
+            loop._reset_belief = b if isinstance(b, Belief) else None
+        failure = loop.fused_steps(bar) if fused else loop.staged_steps(bar)
     except RUN_FAILURES as exc:
-        failure = failure_of(exc, float(run.arrays.t[run.count - 1]) if run.count else 0.0)
+        t = float(loop.arrays.t[loop.count - 1]) if loop.count else 0.0
+        failure = failure_of(exc, t)
     finally:
         if bar is not None:
             bar.close()
-    return failure
-
-
-def _belief_or_none(b: object) -> Belief | None:
-    """b when an estimator returned a Belief (the contract), else None (no NIS then)."""
-    return b if isinstance(b, Belief) else None
+    loop_wall = time.perf_counter() - wall0
+    est = setup.estimator
+    obs = None
+    if est is not None:
+        obs = observability_summary(setup.model.state_names, loop.run.obs_counts)
+    spent = loop.run.spent
+    arrays = loop.finish()
+    return LoopResult(
+        arrays=arrays,
+        failure=failure,
+        observability=obs,
+        singular_events=records.singular_events(setup.controller, arrays),
+        loop_wall_s=loop_wall,
+        stage_s={
+            "plant_s": float(spent[stages.PLANT_S]),
+            "estimator_s": float(spent[stages.ESTIMATOR_S]),
+            "observability_s": float(spent[stages.OBSERVABILITY_S]),
+            "controller_s": float(spent[stages.CONTROLLER_S]),
+        },
+        backend=backend,
+        fused=fused,
+    )
 
 
 def _progress_bar(total: int, desc: str) -> Any:
@@ -474,3 +509,5 @@ def _progress_bar(total: int, desc: str) -> Any:
 
     tqdm.monitor_interval = 0  # no monitor thread: worker processes are forked
     return tqdm(total=total, unit="step", desc=desc, leave=False)
+
+

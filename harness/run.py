@@ -42,6 +42,7 @@ from unimoto.harness.plants.cache import PlantCache
 from unimoto.harness.scenario import Scenario, to_yaml
 from unimoto.models.base import FloatArray
 from unimoto.models.errors import EstimatorError, ScenarioError
+from unimoto.models.kernel import DEFAULT_BACKEND, Backend
 
 
 @dataclass(frozen=True)
@@ -116,6 +117,7 @@ def run(
     plants: PlantCache | None = None,
     controller: object | None = None,
     estimator: object | None = None,
+    backend: Backend = DEFAULT_BACKEND,
 ) -> Outcome:
     """Build, simulate and write the outputs of one scenario (out_dir None: write nothing).
 
@@ -126,7 +128,8 @@ def run(
     controller / estimator: an object to use in place of the scenario's (a plugin passed
     from Python, unimoto.harness.plugins' protocols); the scenario still fixes the rest
     (for an estimator object, the sensors of `estimator.measure`, which must not be
-    kind none).
+    kind none). backend: "compiled" or "interpreted" (models/kernel.py: the same kernels,
+    the same figures).
     """
     name = scenario.name or "run"
     where = source or name
@@ -148,7 +151,7 @@ def run(
             remove_stale_parts(p)  # left by a run of this name that was killed
     old_err = np.seterr(all="ignore")
     try:
-        loop = simulate(scenario, setup, stop=stop, progress=progress)
+        loop = simulate(scenario, setup, backend=backend, stop=stop, progress=progress)
     finally:
         np.seterr(**old_err)
     ctrl = setup.controller
@@ -184,10 +187,11 @@ def _metrics(
         "estimator": "plugin" if "estimator" in plugins else scenario.estimator.kind,
         **({"plugins": plugins} if plugins else {}),
         "seed": scenario.seed,
-        # Which implementation ran (harness/compiled.py): "compiled" when any built-in part
-        # ran as its compiled twin, with the parts; "reference" for the pure-Python code.
-        "path": "compiled" if loop.compiled else "reference",
-        "compiled_parts": list(loop.compiled),
+        # How the one source ran (models/kernel.py): "compiled" or "interpreted"; and
+        # whether each step was one call of the built-in stages ("fused") or a plugin ran
+        # between them ("staged").
+        "backend": loop.backend,
+        "pipeline": "fused" if loop.fused else "staged",
         "status": loop.status,
         "message": loop.message,
         "sim_time_s": float(arrays.t[-1]) if len(arrays.t) else 0.0,

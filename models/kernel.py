@@ -81,13 +81,18 @@ from unimoto.models import cache as _cache  # noqa: E402
 _cache.install()
 
 
+_MARKED: set[Callable[..., Any]] = set()
+
+
 def kernel(fn: F) -> F:
     """Mark fn as an algorithm of the one source and return it unchanged.
 
     From Python, fn runs as written (the interpreted backend). Inside a compiled entry
     numba compiles it, with the kernels it calls, into that entry.
     """
-    register_jitable(fn)
+    if fn not in _MARKED:
+        register_jitable(fn)
+        _MARKED.add(fn)
     return fn
 
 
@@ -122,7 +127,10 @@ class Entry:
         return self._jit  # type: ignore[no-any-return]
 
     def _first_call(self, *args: Any) -> Any:
-        """The compiled entry's first call: compile (or load) it, with a progress line."""
+        """The compiled entry's first call: compile (or load) it, with a progress line
+        (later calls through this wrapper go straight to the compiled code)."""
+        if self._ready:
+            return self._jit(*args)
         with _Progress(self.name):
             out = self._jit(*args)
         self._ready = True
@@ -184,3 +192,47 @@ class _Progress:
             s = time.perf_counter() - self._t0
             lead = "\r" if sys.stderr.isatty() else ""
             print(f"{lead}unimoto: compiled {self.name} in {s:.1f} s", file=sys.stderr, flush=True)
+
+
+def generic(name: str, nargs: int) -> Any:
+    """A kernel of nargs arguments that runs the implementation registered for the type of
+    its first argument (a record, a NamedTuple class): `impl = generic(...)`, then
+    `@impl.register(Record)` over each implementation (a kernel of the same arguments).
+
+    From Python it looks the type up; in a compiled entry numba picks the implementation
+    when it types the call, so an entry compiles only the implementations its records use.
+    """
+    from numba.core import types as nbtypes
+    from numba.extending import overload
+
+    impls: dict[type, Callable[..., Any]] = {}
+    args = ", ".join(f"a{i}" for i in range(nargs))
+    scope: dict[str, Any] = {"impls": impls}
+    exec(f"def call({args}):\n    return impls[type(a0)]({args})\n", scope)  # noqa: S102
+    call = scope["call"]
+    call.__name__ = call.__qualname__ = name
+
+    def typing(*a: Any) -> Any:
+        rec = a[0]
+        if not isinstance(rec, nbtypes.BaseNamedTuple):
+            return None
+        fn = impls.get(rec.instance_class)
+        if fn is None:
+            return None
+        local: dict[str, Any] = {"fn": fn}
+        exec(f"def impl({args}):\n    return fn({args})\n", local)  # noqa: S102
+        return local["impl"]
+
+    exec(f"def typing_fixed({args}):\n    return typing({args})\n", (g := {"typing": typing}))  # noqa: S102
+    overload(call)(g["typing_fixed"])
+
+    def register(cls: type) -> Callable[[F], F]:
+        def deco(fn: F) -> F:
+            kernel(fn)
+            impls[cls] = fn
+            return fn
+
+        return deco
+
+    call.register = register
+    return call

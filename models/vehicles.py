@@ -62,3 +62,14 @@ def angle_flags(code: int) -> np.ndarray:
 def encode(model: Model) -> tuple[int, FloatArray] | None:
     """(code, prm) of a built-in model, None for a model without kernels (code < 0)."""
     return (model.code, model.prm) if model.code >= 0 else None
+
+
+@kernel
+def rk4_step(code: int, prm: FloatArray, x: FloatArray, u: FloatArray, h: float) -> FloatArray:
+    """One classical Runge-Kutta step of x_dot = f(x, u) of the model `code` over h [s],
+    u held."""
+    k1 = f(code, prm, x, u)
+    k2 = f(code, prm, x + 0.5 * h * k1, u)
+    k3 = f(code, prm, x + 0.5 * h * k2, u)
+    k4 = f(code, prm, x + h * k3, u)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)

@@ -5,9 +5,8 @@ Rerun and SciPy: the parent imports the harness once and the workers are forked
 from it, so they start with everything loaded. Forking is only safe from a
 single-threaded process; when the parent already runs threads (a progress bar's
 monitor, Ray), the workers come from a fork server that preloads the same modules.
-The compiled kernels (harness/compiled.py) are compiled in the parent before the fork when
-the disk cache lacks them; each worker then loads, from that cache, the kernels of the
-runs it is given, before each run's loop starts.
+Each worker loads the compiled step of the runs it is given from the disk cache
+(models/kernel.py), or compiles it there.
 Each worker process owns a PlantCache and keeps its compiled MuJoCo plants in it between
 runs (`worker_plants`); a run in the parent process uses the cache its caller holds.
 """
@@ -25,7 +24,7 @@ PRELOAD = (
     "unimoto.harness.run",
     "unimoto.harness.build",
     "unimoto.harness.output.recording",
-    "unimoto.harness.compiled",
+    "unimoto.harness.loop",
 )
 
 
@@ -45,10 +44,6 @@ def worker_plants() -> PlantCache:
 def process_pool(workers: int) -> ProcessPoolExecutor:
     for name in PRELOAD:
         importlib.import_module(name)
-    from unimoto.harness import compiled
-
-    if compiled.enabled():
-        compiled.warm()
     if threading.active_count() == 1:
         fork = multiprocessing.get_context("fork")
         return ProcessPoolExecutor(max_workers=workers, mp_context=fork)

@@ -7,13 +7,15 @@ paper-model state and hands it inputs. The plants: `model.py` (the paper's model
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
 from unimoto.harness.output.arrays import GeomVisual
 from unimoto.models.base import FloatArray, Model
+from unimoto.models.kernel import generic
 
 # |roll| beyond which the motorcycle has fallen [rad].
 ROLL_LIMIT_RAD = 1.0
@@ -69,3 +71,37 @@ class Plant(Protocol):
     def at_limit(self) -> np.ndarray | None:
         """(m,) bool: each paper input whose actuators were at a force, control or rate
         limit at the end of the last advance; None for a plant without limits."""
+
+
+# The plant step's kernels, by the type of the plant's record (models/kernel.py `generic`):
+# each plant registers its own with `plant_kernels`, the loop's stages call these.
+#   state(p, x (n,), vel (2,)): the paper state and the planar velocity, written in place
+#   failure(p, geoms (ncon x 2) int32) -> (code, figure): harness/plants/failures.py
+#   advance(p, u (m,), duration [s]): hold u for the control period
+#   poses(p, pos (nb x 3), quat (nb x 4)): the bodies' world poses
+#   measured_input(p, out (m,)): the input as the vehicle's own sensors see it
+#   at_limit(p, out (m,) bool) -> bool: each input's actuators at a limit at the end of the
+#     last advance (False: a plant without limits)
+state = generic("plant_state", 3)
+failure = generic("plant_failure", 2)
+advance = generic("plant_advance", 3)
+poses = generic("plant_poses", 3)
+measured_input = generic("plant_measured_input", 2)
+at_limit = generic("plant_at_limit", 2)
+
+
+def plant_kernels(record: type, **kernels: Callable[..., Any]) -> None:
+    """Register a plant's kernels (state, failure, advance, poses, measured_input,
+    at_limit) for its record type."""
+    table = {
+        "state": state,
+        "failure": failure,
+        "advance": advance,
+        "poses": poses,
+        "measured_input": measured_input,
+        "at_limit": at_limit,
+    }
+    if set(kernels) != set(table):
+        raise ValueError(f"a plant registers exactly {sorted(table)}, got {sorted(kernels)}")
+    for name, fn in kernels.items():
+        table[name].register(record)(fn)

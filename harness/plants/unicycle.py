@@ -13,18 +13,25 @@ plant object runs many scenarios.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
 from unimoto.harness.output.arrays import GeomVisual
-from unimoto.harness.plants.base import PlantFailure
+from unimoto.harness.plants import failures as fc
+from unimoto.harness.plants.base import PlantFailure, plant_kernels
 from unimoto.harness.plants.geometry import body_names, visual_geoms
-from unimoto.harness.plants.health import instability, route_warnings
+from unimoto.harness.plants.health import UNSTABLE_INDICES, route_warnings
 from unimoto.harness.plants.limits import ActuatorLimits
+from unimoto.harness.plants.mjcalls import mj_kinematics, mj_step, mju_quat2Mat
 from unimoto.harness.shipped import mjcf_path
-from unimoto.models.base import FloatArray, Model, wrap_angle
+from unimoto.models.base import FloatArray, Model
+from unimoto.models.kernel import Backend, entry, kernel
+from unimoto.models.linalg import alive
+from unimoto.models.primitives import arctan2
 from unimoto.models.unicycle import unicycle_model
 
 _SETTLE_S = 1.0  # [s] of standing still that finds the resting height and tilt
@@ -46,13 +53,22 @@ def wheel_speeds(u: FloatArray, *, radius: float, track: float) -> FloatArray:
     return np.array([(v - half) / radius, (v + half) / radius])
 
 
-def yaw_of_quat(q: FloatArray) -> float:
-    """Heading [rad] of a body with wxyz quaternion q (4,): the angle of its x axis in the plane.
+@kernel
+def yaw(w: float, x: float, y: float, z: float) -> float:
+    """Heading [rad] of a body with wxyz quaternion (w, x, y, z): the angle of its x axis in
+    the plane, atan2(R10, R00) with R the rotation matrix; exact for R = Rz(theta) Ry Rx."""
+    return arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
 
-    atan2(R10, R00) with R the rotation matrix of q; exact for R = Rz(theta) Ry Rx.
-    """
-    w, x, y, z = q
-    return float(np.arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z)))
+
+def yaw_of_quat(q: FloatArray) -> float:
+    """`yaw` of a wxyz quaternion (4,)."""
+    return float(yaw(float(q[0]), float(q[1]), float(q[2]), float(q[3])))
+
+
+@kernel
+def wrap(a: float) -> float:
+    """An angle wrapped to [-pi, pi)."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def yaw_quat(theta: float) -> FloatArray:
@@ -81,10 +97,155 @@ def quat_to_mat(q: FloatArray) -> FloatArray:
     return m.reshape(3, 3)
 
 
+@kernel
 def rate_limit(current: FloatArray, target: FloatArray, max_step: float) -> FloatArray:
     """Move `current` towards `target` by at most max_step per entry; lands on target exactly."""
-    diff = target - current
-    return np.where(np.abs(diff) <= max_step, target, current + np.sign(diff) * max_step)
+    out = current.copy()
+    for i in range(len(current)):
+        diff = target[i] - current[i]
+        out[i] = target[i] if abs(diff) <= max_step else current[i] + np.sign(diff) * max_step
+    return out
+
+
+# --- the plant's step: kernels over its record ---------------------------------------------
+
+
+class UnicycleRecord(NamedTuple):
+    """What the unicycle plant's kernels read and write: views of its MjData, its indices and
+    constants, and its own state (the arrays of length 1 or 2 at the end, updated in place).
+
+    i0 / j0: the free joint's qpos / dof address; act: the two drive actuators (left,
+    right); radius, track [m]; max_step: the largest change of a wheel-speed command a
+    physics step [rad/s]; unwrap_steps: physics steps between heading unwraps; max_tilt
+    [rad]; bounds (4 x 2): the drives' force_lo, force_hi, ctrl_lo, ctrl_hi.
+    cmd (2,): the wheel-speed commands on the servos [rad/s]; theta (1,): the unwrapped
+    heading [rad]; limited (1,): a wheel at a limit at the end of the last advance;
+    bad_input (1,): the last advance was given a non-finite input (a latched failure).
+    """
+
+    m_addr: int
+    d_addr: int
+    qpos: FloatArray
+    qvel: FloatArray
+    xpos: FloatArray
+    xquat: FloatArray
+    ctrl: FloatArray
+    force: FloatArray
+    warning: np.ndarray
+    unstable: np.ndarray
+    i0: int
+    j0: int
+    wheel_dof: np.ndarray
+    act: np.ndarray
+    radius: float
+    track: float
+    max_step: float
+    unwrap_steps: int
+    max_tilt: float
+    timestep: float
+    bounds: FloatArray
+    cmd: FloatArray
+    theta: FloatArray
+    limited: np.ndarray
+    bad_input: np.ndarray
+
+
+@kernel
+def unicycle_state(p: UnicycleRecord, x: FloatArray, vel: FloatArray) -> None:
+    """x (3,) = (x [m], y [m], theta [rad]) of the axle centre, theta unwrapped; vel (2,) =
+    (x_dot, y_dot) [m/s] of the axle centre (the free joint's world linear velocity)."""
+    x[0] = p.qpos[p.i0]
+    x[1] = p.qpos[p.i0 + 1]
+    x[2] = p.theta[0]
+    vel[0] = p.qvel[p.j0]
+    vel[1] = p.qvel[p.j0 + 1]
+
+
+@kernel
+def unicycle_failure(p: UnicycleRecord, geoms: np.ndarray) -> tuple[int, float]:
+    """(failure code, its figure) of harness/plants/failures.py: a non-finite input given to
+    the last advance, a non-finite state, MuJoCo's instability warnings (the figure: the
+    warning's index), the chassis tilted beyond max_tilt (the figure: the tilt [rad]). The
+    robot has no forbidden contacts: geoms is not read."""
+    if p.bad_input[0]:
+        return fc.INPUT_NOT_FINITE, math.nan
+    for a in (p.qpos, p.qvel):
+        for i in range(len(a)):
+            if not np.isfinite(a[i]):
+                return fc.STATE_NOT_FINITE, math.nan
+    for i in p.unstable:
+        if p.warning[i] > 0:
+            return fc.MUJOCO_WARNING, float(i)
+    qx, qy = p.qpos[p.i0 + 4], p.qpos[p.i0 + 5]
+    up = 1.0 - 2.0 * (qx * qx + qy * qy)  # world z of the chassis z axis
+    tilt = math.acos(min(max(up, -1.0), 1.0))
+    if tilt > p.max_tilt:
+        return fc.TILTED, tilt
+    return fc.OK, 0.0
+
+
+@kernel
+def unicycle_advance(p: UnicycleRecord, u: FloatArray, duration: float) -> None:
+    """Drive the wheel servos towards the speeds of u = (v [m/s], omega [rad/s]) for
+    `duration` [s] of physics steps: the commands rate-limited by max_step a step, mj_step, the heading
+    unwrapped after each stretch; then whether a wheel is at a limit (still rate-limited, or
+    at its force or control range). A non-finite input latches `bad_input` and steps nothing.
+    """
+    v, w = u[0], u[1]
+    if not (np.isfinite(v) and np.isfinite(w)):
+        p.bad_input[0] = True
+        return
+    steps = max(1, round(duration / p.timestep))
+    half = 0.5 * p.track * w
+    targets = np.empty(2)  # left, right [rad/s]
+    targets[0], targets[1] = (v - half) / p.radius, (v + half) / p.radius
+    cmd, ctrl, act, qpos, i0 = p.cmd, p.ctrl, p.act, p.qpos, p.i0
+    done = 0
+    while done < steps:
+        if cmd[0] != targets[0] or cmd[1] != targets[1]:
+            cmd[:] = rate_limit(cmd, targets, p.max_step)
+            ctrl[act[0]] = cmd[0]
+            ctrl[act[1]] = cmd[1]
+            mj_step(p.m_addr, p.d_addr)
+            done += 1
+        else:
+            chunk = min(steps - done, p.unwrap_steps)
+            for _ in range(chunk):
+                mj_step(p.m_addr, p.d_addr)
+            done += chunk
+        heading = yaw(qpos[i0 + 3], qpos[i0 + 4], qpos[i0 + 5], qpos[i0 + 6])
+        p.theta[0] = p.theta[0] + wrap(heading - p.theta[0])
+    limited = cmd[0] != targets[0] or cmd[1] != targets[1]
+    for i in range(2):
+        f, c = p.force[act[i]], ctrl[act[i]]
+        b = p.bounds
+        if f <= b[0, i] or f >= b[1, i] or c <= b[2, i] or c >= b[3, i]:
+            limited = True
+    p.limited[0] = limited
+
+
+@kernel
+def unicycle_poses(p: UnicycleRecord, pos: FloatArray, quat: FloatArray) -> None:
+    """World positions (nbody-1 x 3) and wxyz quaternions (nbody-1 x 4) of the bodies (the
+    world left out), after mj_kinematics (mj_step leaves xpos / xquat at its last step's
+    start)."""
+    mj_kinematics(p.m_addr, p.d_addr)
+    pos[:, :] = p.xpos[1:]
+    quat[:, :] = p.xquat[1:]
+
+
+@kernel
+def unicycle_measured_input(p: UnicycleRecord, out: FloatArray) -> None:
+    """out (2,) = (v [m/s], omega [rad/s]) as the robot's sensors see them: v from the wheel
+    encoders, r (w_left + w_right) / 2, which includes the tyres' creep, and omega from a
+    yaw-rate gyro on the chassis (its angular velocity about the world z)."""
+    R = np.empty(9)
+    q = np.ascontiguousarray(p.qpos[p.i0 + 3 : p.i0 + 7])
+    mju_quat2Mat(R.ctypes.data, q.ctypes.data)
+    alive(q, R, R)
+    j = p.j0
+    out[0] = 0.5 * p.radius * (p.qvel[p.wheel_dof[0]] + p.qvel[p.wheel_dof[1]])
+    out[1] = R[6] * p.qvel[j + 3] + R[7] * p.qvel[j + 4] + R[8] * p.qvel[j + 5]
 
 
 # --- the plant ----------------------------------------------------------------------------
@@ -156,11 +317,36 @@ class MujocoUnicyclePlant:
         self.track = float(m.body_pos[left][1] - m.body_pos[right][1])  # [m]
 
         self._rest_height, self._rest_tilt = self._settle()
-        self._cmd = np.zeros(2)  # wheel-speed commands now on the servos [rad/s]
-        self._limited = False  # a wheel at its rate, speed or torque limit (last advance)
         self._limits = ActuatorLimits.of(m, self._act)
-        self._theta = 0.0  # unwrapped heading [rad]
-        self._failure: PlantFailure | None = None
+        self.backend: Backend = "compiled"
+        d, lim = self._d, self._limits
+        self.record = UnicycleRecord(
+            m_addr=m._address,
+            d_addr=d._address,
+            qpos=d.qpos,
+            qvel=d.qvel,
+            xpos=d.xpos,
+            xquat=d.xquat,
+            ctrl=d.ctrl,
+            force=d.actuator_force,
+            warning=d.warning.number,
+            unstable=np.array(UNSTABLE_INDICES, dtype=np.int64),
+            i0=self._qpos0,
+            j0=self._qvel0,
+            wheel_dof=self._wheel_dof.astype(np.int64),
+            act=self._act.astype(np.int64),
+            radius=self.wheel_radius,
+            track=self.track,
+            max_step=self.wheel_accel_limit * timestep,
+            unwrap_steps=_UNWRAP_STEPS,
+            max_tilt=_MAX_TILT,
+            timestep=timestep,
+            bounds=np.array([lim.force_lo, lim.force_hi, lim.ctrl_lo, lim.ctrl_hi]),
+            cmd=np.zeros(2),
+            theta=np.zeros(1),
+            limited=np.zeros(1, dtype=np.bool_),
+            bad_input=np.zeros(1, dtype=np.bool_),
+        )
         self.reset(np.zeros(3), np.zeros(2))
 
     @property
@@ -202,88 +388,77 @@ class MujocoUnicyclePlant:
         v, w = float(u0[0]), float(u0[1])
         d.qvel[j : j + 3] = (v * np.cos(theta), v * np.sin(theta), 0.0)
         d.qvel[j + 3 : j + 6] = quat_to_mat(q).T @ np.array([0.0, 0.0, w])  # body frame
-        self._cmd = wheel_speeds(u0, radius=self.wheel_radius, track=self.track)
-        d.qvel[self._wheel_dof] = self._cmd
-        d.ctrl[self._act] = self._cmd
+        rec = self.record
+        rec.cmd[:] = wheel_speeds(u0, radius=self.wheel_radius, track=self.track)
+        d.qvel[self._wheel_dof] = rec.cmd
+        d.ctrl[self._act] = rec.cmd
         mujoco.mj_forward(m, d)
-        self._theta = theta
-        self._failure = None
-
-    def _unwrap_heading(self) -> None:
-        q = self._d.qpos[self._qpos0 + 3 : self._qpos0 + 7]
-        self._theta += float(wrap_angle(yaw_of_quat(q) - self._theta))
+        rec.theta[0] = theta
+        rec.limited[0] = False
+        rec.bad_input[0] = False
 
     def advance(self, u: FloatArray, duration: float) -> None:
         """Drive the wheel servos towards the speeds of u = (v, omega) for `duration` [s]."""
-        u = np.asarray(u, dtype=np.float64)
-        if not np.all(np.isfinite(u)):
-            self._failure = PlantFailure("diverged", f"input is not finite: {u}")
-            return
-        m, d = self._m, self._d
-        target = wheel_speeds(u, radius=self.wheel_radius, track=self.track)
-        max_step = self.wheel_accel_limit * self.timestep
-        steps = max(1, round(duration / self.timestep))
-        done = 0
-        while done < steps:
-            if not np.array_equal(self._cmd, target):
-                self._cmd = rate_limit(self._cmd, target, max_step)
-                d.ctrl[self._act] = self._cmd
-                mujoco.mj_step(m, d)
-                done += 1
-            else:
-                chunk = min(steps - done, _UNWRAP_STEPS)
-                mujoco.mj_step(m, d, chunk)
-                done += chunk
-            self._unwrap_heading()
-        # Still rate-limited at the period's end, or a servo at its speed / torque range.
-        self._limited = not np.array_equal(self._cmd, target) or bool(
-            self._limits.saturated(d).any()
-        )
+        ADVANCE.run(self.backend)(self.record, np.asarray(u, dtype=np.float64), float(duration))
 
     def state(self) -> FloatArray:
         """(x [m], y [m], theta [rad]) of the axle centre; theta unwrapped (continuous)."""
-        i = self._qpos0
-        return np.array([self._d.qpos[i], self._d.qpos[i + 1], self._theta])
+        x, vel = np.empty(3), np.empty(2)
+        STATE.run(self.backend)(self.record, x, vel)
+        return x
 
     def planar_velocity(self) -> FloatArray:
         """(x_dot, y_dot) [m/s] of the axle centre (the free joint's world linear velocity)."""
-        j = self._qvel0
-        return np.array(self._d.qvel[j : j + 2])
+        x, vel = np.empty(3), np.empty(2)
+        STATE.run(self.backend)(self.record, x, vel)
+        return vel
 
     def measured_input(self) -> FloatArray:
-        """(v [m/s], omega [rad/s]) as the robot's sensors see them: v from the wheel
-        encoders, r (w_left + w_right) / 2, which includes the tyres' creep, and omega
-        from a yaw-rate gyro on the chassis (its angular velocity about the world z)."""
-        d = self._d
-        w_left, w_right = d.qvel[self._wheel_dof]
-        j, i = self._qvel0, self._qpos0
-        w_body = d.qvel[j + 3 : j + 6]  # the free joint's angular velocity, body frame
-        omega = float((quat_to_mat(d.qpos[i + 3 : i + 7]) @ w_body)[2])
-        return np.array([0.5 * self.wheel_radius * (w_left + w_right), omega])
+        """(v [m/s], omega [rad/s]) as the robot's sensors see them (`unicycle_measured_input`)."""
+        out = np.empty(2)
+        MEASURED_INPUT.run(self.backend)(self.record, out)
+        return out
 
     def failure(self) -> PlantFailure | None:
-        if self._failure is not None:
-            return self._failure
-        d = self._d
-        unstable = instability(d)
-        if unstable is not None:
-            return unstable
-        _, x_, y_, _ = d.qpos[self._qpos0 + 3 : self._qpos0 + 7]
-        up = 1.0 - 2.0 * (x_ * x_ + y_ * y_)  # world z of the chassis z axis
-        tilt = float(np.arccos(min(max(up, -1.0), 1.0)))  # np.clip's value, without its cost
-        if tilt > _MAX_TILT:
-            return PlantFailure(
-                "fell", f"chassis tilted {tilt:.2f} rad > {_MAX_TILT} rad (tipped over)"
-            )
-        return None
+        code, figure = FAILURE.run(self.backend)(self.record, NO_CONTACTS)
+        return fc.plant_failure(int(code), float(figure), max_tilt=_MAX_TILT)
 
     def at_limit(self) -> np.ndarray | None:
         """(v, omega) both flagged when a wheel was at a limit at the end of the last advance
         (each wheel serves both inputs)."""
-        return np.array([self._limited, self._limited])
+        limited = bool(self.record.limited[0])
+        return np.array([limited, limited])
 
     def body_poses(self) -> tuple[FloatArray, FloatArray] | None:
-        """World positions (nbody x 3) and wxyz quaternions (nbody x 4) of `body_names`."""
-        # mj_step leaves xpos / xquat at the state before its last integration: refresh them.
-        mujoco.mj_kinematics(self._m, self._d)
-        return np.array(self._d.xpos[1:]), np.array(self._d.xquat[1:])
+        """World positions (nbody - 1 x 3) and wxyz quaternions (nbody - 1 x 4) of
+        `body_names`."""
+        nb = len(self.body_names)
+        pos, quat = np.empty((nb, 3)), np.empty((nb, 4))
+        POSES.run(self.backend)(self.record, pos, quat)
+        return pos, quat
+
+
+NO_CONTACTS = np.zeros((0, 2), dtype=np.int32)
+ADVANCE = entry(unicycle_advance)
+STATE = entry(unicycle_state)
+FAILURE = entry(unicycle_failure)
+POSES = entry(unicycle_poses)
+MEASURED_INPUT = entry(unicycle_measured_input)
+
+@kernel
+def unicycle_at_limit(p: UnicycleRecord, out: np.ndarray) -> bool:
+    """(v, omega) both flagged when a wheel was at a limit (each wheel serves both)."""
+    out[0] = p.limited[0]
+    out[1] = p.limited[0]
+    return True
+
+
+plant_kernels(
+    UnicycleRecord,
+    at_limit=unicycle_at_limit,
+    state=unicycle_state,
+    failure=unicycle_failure,
+    advance=unicycle_advance,
+    poses=unicycle_poses,
+    measured_input=unicycle_measured_input,
+)

@@ -1,5 +1,6 @@
 """Frame kinematics of the motorcycle: Euler angles, a thin wheel's ground contact, the
-rolling radius of a leaned ellipsoid tyre. Pure functions of numbers and arrays."""
+rolling radius of a leaned ellipsoid tyre. Pure functions of numbers and arrays; the ones
+the plant's step uses are kernels (models/kernel.py)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ import math
 import numpy as np
 
 from unimoto.models.base import FloatArray
+from unimoto.models.kernel import kernel
+from unimoto.models.primitives import arctan2
 
 
 def euler_zyx_matrix(psi: float, theta: float, phi: float) -> FloatArray:
@@ -30,9 +33,10 @@ def yaw_pitch_roll(R: FloatArray) -> tuple[float, float, float]:
 
 def roll(R: FloatArray) -> float:
     """The roll phi [rad] of R = Rz(psi) Ry(theta) Rx(phi)."""
-    return float(np.arctan2(R[2, 1], R[2, 2]))
+    return float(arctan2(float(R[2, 1]), float(R[2, 2])))
 
 
+@kernel
 def ground_contact(centre: FloatArray, axle: FloatArray) -> FloatArray:
     """Contact point (3,) on the ground z = 0 of a thin wheel with centre (3,) and axle (3,).
 
@@ -40,16 +44,16 @@ def ground_contact(centre: FloatArray, axle: FloatArray) -> FloatArray:
     (the direction of -z with its component along the axle removed), where that line meets
     the ground. At a lean phi it sits about r sin(phi) sideways of the centre's projection.
     """
-    # |a| as np.linalg.norm computes it (sqrt of a.dot(a)), without its checks.
-    a = axle / math.sqrt(axle.dot(axle))
-    down = _MINUS_Z + a[2] * a  # -e_z minus its component along a
-    down /= math.sqrt(down.dot(down))
-    return np.asarray(centre + (centre[2] / -down[2]) * down)
+    a = axle / math.sqrt(np.dot(axle, axle))
+    down = np.empty(3)  # -e_z minus its component along a
+    down[0] = 0.0 + a[2] * a[0]
+    down[1] = 0.0 + a[2] * a[1]
+    down[2] = -1.0 + a[2] * a[2]
+    down = down / math.sqrt(np.dot(down, down))
+    return centre + (centre[2] / -down[2]) * down
 
 
-_MINUS_Z = np.array([0.0, 0.0, -1.0])
-
-
+@kernel
 def rolling_radius(r: float, half_width: float, phi: float) -> float:
     """Distance [m] from the axle to the lowest point of an ellipsoid tyre at lean phi.
 
@@ -58,4 +62,4 @@ def rolling_radius(r: float, half_width: float, phi: float) -> float:
     a radius a little under r (0.05 % at 0.3 rad for w / r = 0.1).
     """
     c, s = np.cos(phi), np.sin(phi)
-    return float(r * r * c / np.hypot(r * c, half_width * s))
+    return r * r * c / np.hypot(r * c, half_width * s)

@@ -15,22 +15,17 @@ parameters, read off the nominal build) come before the plant object exists.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import mujoco
 import numpy as np
 
 from unimoto.harness.output.arrays import GeomVisual
+from unimoto.harness.plants import failures as fc
 from unimoto.harness.plants.base import ROLL_LIMIT_RAD, PlantFailure
 from unimoto.harness.plants.geometry import body_names, visual_geoms
-from unimoto.harness.plants.health import instability, route_warnings
+from unimoto.harness.plants.health import UNSTABLE_INDICES, route_warnings
 from unimoto.harness.plants.limits import ActuatorLimits
-from unimoto.harness.plants.motorcycle.frame import (
-    ground_contact,
-    roll,
-    rolling_radius,
-    yaw_pitch_roll,
-)
+from unimoto.harness.plants.motorcycle.frame import ground_contact, rolling_radius
 from unimoto.harness.plants.motorcycle.identify import (
     Identity,
     identify,
@@ -39,8 +34,17 @@ from unimoto.harness.plants.motorcycle.identify import (
 )
 from unimoto.harness.plants.motorcycle.pose import solve_pitch
 from unimoto.harness.plants.motorcycle.spec import Parts, add_payload, build_spec
+from unimoto.harness.plants.motorcycle.step import (
+    MotorcycleRecord,
+    motorcycle_advance,
+    motorcycle_failure,
+    motorcycle_measured_input,
+    motorcycle_poses,
+    motorcycle_state,
+)
 from unimoto.harness.shipped import mjcf_path
 from unimoto.models.base import FloatArray
+from unimoto.models.kernel import Backend, entry
 from unimoto.models.motorcycle import MotorcycleParams, motorcycle_model
 
 
@@ -146,30 +150,43 @@ class MujocoMotorcyclePlant:
         self._r = float(m.geom_size[parts.rear_tyre, 0])  # rear tyre radius [m]
         self._w = float(m.geom_size[parts.rear_tyre, 1])  # rear tyre half-width [m]
         self._pitch0 = 0.0  # frame pitch set by the last reset [rad]
-        self._r_roll = self._r  # rear rolling radius [m], see _update_rolling_radius
-        self._v_sp = 0.0  # rear contact speed set-point [m/s]
-        self._delta_sp = 0.0  # steering angle set-point [rad]
-        self._touch: str | None = None
-        self._kinematics: tuple[FloatArray, FloatArray, FloatArray] | None = None
-        self._scratch = (np.empty((2, 1)), np.empty((0, 0)))  # advance's, see _buffers
-        # The compiled twins of state() and advance() (harness/plants/compiled/motorcycle.py)
-        # run when the compiled path is on at reset(); their outputs and MjData's arrays.
-        self._kernels = False
-        self._acts = np.array([parts.act_drive, parts.act_steer, parts.act_rate], dtype=np.int64)
-        self._x_buf, self._vel_buf = np.empty(7), np.empty(2)
-        self._fresh = False  # _x_buf / _vel_buf hold the present state
-        lim = self._limits  # the advance kernel's at-limit test: the same bounds
-        self._bounds = np.array([lim.force_lo, lim.force_hi, lim.ctrl_lo, lim.ctrl_hi])
-        self._sat = np.zeros(3, dtype=bool)
-        self._sat_fresh = False  # _sat holds the at-limit flags of the present state
+        lim = self._limits
+        d = self.mjdata
+        self.backend: Backend = "compiled"
+        self.record = MotorcycleRecord(
+            m_addr=m._address,
+            d_addr=d._address,
+            qpos=d.qpos,
+            qvel=d.qvel,
+            qacc=d.qacc,
+            xpos=d.xpos,
+            xmat=d.xmat,
+            xquat=d.xquat,
+            ctrl=d.ctrl,
+            force=d.actuator_force,
+            warning=d.warning.number,
+            unstable=np.array(UNSTABLE_INDICES, dtype=np.int64),
+            allowed=np.asarray(parts.allowed, dtype=np.bool_),
+            frame=parts.frame,
+            rear=parts.rear,
+            dof_root=parts.dof_root,
+            steer_qpos=parts.qpos["steer"],
+            rear_dof=parts.dof["rear_wheel"],
+            steer_dof=parts.dof["steer"],
+            act=np.array([parts.act_drive, parts.act_steer, parts.act_rate], dtype=np.int64),
+            radius=self._r,
+            half_width=self._w,
+            sink=self._sink,
+            dt=float(m.opt.timestep),
+            timestep=timestep,
+            roll_limit=ROLL_LIMIT_RAD,
+            bounds=np.array([lim.force_lo, lim.force_hi, lim.ctrl_lo, lim.ctrl_hi]),
+            sp=np.array([0.0, 0.0, self._r]),
+            saturated=np.zeros(3, dtype=np.bool_),
+        )
         self.body_names: tuple[str, ...] = body_names(m)
         self.geoms: list[GeomVisual] = visual_geoms(m)
         self.reset(np.zeros(7), np.zeros(2))
-
-    @property
-    def compiled(self) -> bool:
-        """Whether state() and advance() run their compiled twins (set at reset())."""
-        return self._kernels
 
     # -- Plant protocol
 
@@ -222,16 +239,15 @@ class MujocoMotorcyclePlant:
         # Wheel spins: the material point of each tyre at its contact has zero velocity.
         for body, joint in ((self._parts.rear, "rear_wheel"), (self._parts.front, "front_wheel")):
             d.qvel[self._parts.dof[joint]] = self._no_slip_spin(body)
-        self._v_sp = v
-        self._delta_sp = delta
-        self._update_rolling_radius()
+        sp = self.record.sp
+        sp[0], sp[1] = v, delta
+        R = d.xmat[self._parts.frame]  # row-major 3 x 3: R[2, 1], R[2, 2] at 7, 8
+        phi_now = float(np.arctan2(R[7], R[8]))
+        sp[2] = rolling_radius(self._r, self._w, phi_now) + 0.5 * self._sink
         self._set_ctrl(delta_dot)
-        self._touch = None
         self._pitch0 = theta
         mujoco.mj_forward(m, d)
-        self._kinematics = None
-        self._fresh = self._sat_fresh = False
-        self._kernels = _kernels_enabled()
+        self.record.saturated[:] = self._limits.saturated(d)
 
     def _set_frame_velocity(
         self,
@@ -263,185 +279,69 @@ class MujocoMotorcyclePlant:
         return float(-np.dot(vel, w) / np.dot(w, w))
 
     def _set_ctrl(self, delta_dot: float) -> None:
-        ctrl = self.mjdata.ctrl
-        ctrl[self._parts.act_drive] = self._v_sp / self._r_roll  # rear wheel rate [rad/s]
-        ctrl[self._parts.act_steer] = self._delta_sp  # steering angle [rad]
+        ctrl, sp = self.mjdata.ctrl, self.record.sp
+        ctrl[self._parts.act_drive] = sp[0] / sp[2]  # rear wheel rate [rad/s]
+        ctrl[self._parts.act_steer] = sp[1]  # steering angle [rad]
         ctrl[self._parts.act_rate] = delta_dot  # steering rate [rad/s]
 
-    def _update_rolling_radius(self) -> None:
-        """Rolling radius [m] of the rear tyre at the present lean, for the speed servo."""
-        R = self.mjdata.xmat[self._parts.frame]  # row-major 3 x 3: R[2, 1], R[2, 2] at 7, 8
-        phi = float(np.arctan2(R[7], R[8]))
-        self._r_roll = rolling_radius(self._r, self._w, phi) + 0.5 * self._sink
-
     def advance(self, u: FloatArray, duration: float) -> None:
-        """Hold u = (v_dot, delta_dot) (2,) for `duration` [s], integrating the set-points.
+        """Hold u = (v_dot, delta_dot) (2,) for `duration` [s], integrating the set-points
+        (`step.motorcycle_advance`)."""
+        ADVANCE.run(self.backend)(self.record, np.asarray(u, dtype=np.float64), float(duration))
 
-        The speed set-point becomes the rear wheel's rate set-point through the rolling radius
-        at the lean of the start of the call (updated once per call).
-        """
-        m, d = self.mjmodel, self.mjdata
-        uu = np.asarray(u, dtype=np.float64)
-        v_dot, delta_dot = float(uu[0]), float(uu[1])
-        steps = max(1, round(duration / self.timestep))
-        dt = m.opt.timestep
-        self._kinematics = None
-        self._fresh = self._sat_fresh = False
-        if self._kernels:
-            self._v_sp, self._delta_sp, self._r_roll = _plant_kernels().advance(
-                m._address, d._address, d.ctrl, d.xmat, self._parts.frame, self._r, self._w,
-                self._sink, self._v_sp, self._delta_sp, v_dot, delta_dot, dt, steps, self._acts,
-                d.actuator_force, self._bounds, self._sat,
-            )  # fmt: skip
-            self._sat_fresh = True
-            self._check_contacts()
-            return
-        self._update_rolling_radius()
-        # The set-points of every physics step at once: each step adds v_dot dt and
-        # delta_dot dt to the last (an accumulate adds in order, as a loop would).
-        sp, rows = self._buffers(steps)
-        sp[0, 0], sp[1, 0] = self._v_sp, self._delta_sp
-        sp[0, 1:], sp[1, 1:] = v_dot * dt, delta_dot * dt
-        np.add.accumulate(sp, axis=1, out=sp)
-        ctrl = d.ctrl
-        rows[:] = ctrl
-        parts = self._parts
-        rows[:, parts.act_drive] = sp[0, 1:] / self._r_roll  # rear wheel rate [rad/s]
-        rows[:, parts.act_steer] = sp[1, 1:]  # steering angle [rad]
-        rows[:, parts.act_rate] = delta_dot  # steering rate [rad/s]
-        for row in rows:
-            ctrl[:] = row
-            mujoco.mj_step(m, d)
-        self._v_sp, self._delta_sp = float(sp[0, -1]), float(sp[1, -1])
-        self._check_contacts()
-        # mj_step leaves xpos / xmat at the start of its last step: bring them to qpos.
-        mujoco.mj_kinematics(m, d)
-
-    def _check_contacts(self) -> None:
-        """Latch the first forbidden ground contact among those of the last physics step."""
-        m, d = self.mjmodel, self.mjdata
-        allowed = self._parts.allowed
-        # Forbidden contacts are read once per call, from the contacts of its last physics
-        # step. That misses nothing a run reports: a part other than a tyre reaches the
-        # ground only in a fall, and a fall does not undo itself within one control period
-        # (10 ms); on every shipped scenario the first control step with a forbidden contact
-        # at any physics step and the first with one at its last step are the same (none
-        # has one: the roll limit ends the runs that fall first; tests/test_plant_contacts.py).
-        if self._touch is None and not allowed[d.contact.geom[: d.ncon]].all():
-            pair = d.contact.geom[: d.ncon]
-            g = int(pair[~allowed[pair]][0])
-            self._touch = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
-
-    def _buffers(self, steps: int) -> tuple[FloatArray, FloatArray]:
-        """Scratch arrays of `advance` for `steps` physics steps: set-points (2 x steps + 1)
-        and actuator controls (steps x nu), kept between calls."""
-        sp, rows = self._scratch
-        if rows.shape[0] != steps:
-            sp, rows = np.empty((2, steps + 1)), np.empty((steps, self.mjmodel.nu))
-            self._scratch = (sp, rows)
-        return sp, rows
-
-    def _frame_kinematics(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Rear contact (3,), the velocity (3,) of the frame point there, and R (3 x 3).
-
-        Computed once per state of the simulation (state() and planar_velocity() both ask;
-        reset() and advance() clear the cache)."""
-        if self._kinematics is not None:
-            return self._kinematics
-        d = self.mjdata
-        R = d.xmat[self._parts.frame].reshape(3, 3)
-        centre = d.xpos[self._parts.frame]
-        contact = ground_contact(
-            d.xpos[self._parts.rear], d.xmat[self._parts.rear].reshape(3, 3)[:, 1]
-        )
-        dr = self._parts.dof_root
-        wx, wy, wz = R @ d.qvel[dr + 3 : dr + 6]  # world angular velocity [rad/s]
-        rx, ry, rz = contact - centre
-        # v + omega x r, written out: np.cross costs ~50 us a call on 3-vectors.
-        spin = np.array([wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx])
-        self._kinematics = (contact, d.qvel[dr : dr + 3] + spin, R.copy())
-        return self._kinematics
-
-    def _state_kernel(self) -> None:
-        """_x_buf, _vel_buf from the compiled twin of state() and planar_velocity()."""
-        if not self._fresh:
-            d, parts = self.mjdata, self._parts
-            _plant_kernels().state(
-                d.xpos, d.xmat, d.qvel, d.qpos, parts.frame, parts.rear, parts.dof_root,
-                parts.qpos["steer"], self._x_buf, self._vel_buf,
-            )  # fmt: skip
-            self._fresh = True
+    def contacts(self) -> np.ndarray:
+        """MjData's contact geom pairs (ncon x 2) of the last physics step, contiguous."""
+        return np.ascontiguousarray(self.mjdata.contact.geom, dtype=np.int32)
 
     def state(self) -> FloatArray:
         """Paper state (7,): rear contact x, y, heading, roll, roll rate, speed, steering."""
-        if self._kernels:
-            self._state_kernel()
-            return self._x_buf.copy()
-        d = self.mjdata
-        contact, vel, R = self._frame_kinematics()
-        psi, theta, phi = yaw_pitch_roll(R)
-        dr = self._parts.dof_root
-        wx, wy, wz = d.qvel[dr + 3 : dr + 6]  # body-frame angular velocity [rad/s]
-        phi_dot = wx + (wy * np.sin(phi) + wz * np.cos(phi)) * np.tan(theta)  # Z-Y-X rates
-        v = vel[0] * np.cos(psi) + vel[1] * np.sin(psi)
-        delta = d.qpos[self._parts.qpos["steer"]]
-        return np.array([contact[0], contact[1], psi, phi, phi_dot, v, delta])
+        x, vel = np.empty(7), np.empty(2)
+        STATE.run(self.backend)(self.record, x, vel)
+        return x
 
     def measured_input(self) -> FloatArray:
         """(v_dot [m/s^2], delta_dot [rad/s]): the rear wheel's angular acceleration times
         its rolling radius, and the steering hinge's rate."""
-        d = self.mjdata
-        v_dot = float(d.qacc[self._parts.dof["rear_wheel"]]) * self._r_roll
-        return np.array([v_dot, float(d.qvel[self._parts.dof["steer"]])])
+        out = np.empty(2)
+        MEASURED_INPUT.run(self.backend)(self.record, out)
+        return out
 
     def planar_velocity(self) -> FloatArray:
         """(x_dot, y_dot) [m/s] of the rear frame's point at the rear contact."""
-        if self._kernels:
-            self._state_kernel()
-            return self._vel_buf.copy()
-        return np.asarray(self._frame_kinematics()[1][:2].copy())
+        x, vel = np.empty(7), np.empty(2)
+        STATE.run(self.backend)(self.record, x, vel)
+        return vel
 
     def failure(self) -> PlantFailure | None:
-        """None while the bike is up, else why not: NaN, a non-tyre ground contact (latched
-        since reset), or |roll| > 1 rad."""
-        d = self.mjdata
-        unstable = instability(d)
-        if unstable is not None:
-            return unstable
-        if self._touch is not None:
-            return PlantFailure("fell", f"{self._touch} touched the ground")
-        phi = roll(d.xmat[self._parts.frame].reshape(3, 3))
-        if abs(phi) > ROLL_LIMIT_RAD:
-            return PlantFailure("fell", f"roll {phi:+.2f} rad exceeds 1 rad")
-        return None
+        """None while the bike is up, else why not: NaN, a non-tyre ground contact, or
+        |roll| > 1 rad."""
+        code, figure = FAILURE.run(self.backend)(self.record, self.contacts())
+        return self.describe_failure(int(code), float(figure))
+
+    def describe_failure(self, code: int, figure: float) -> PlantFailure | None:
+        """The PlantFailure of a failure code and figure of `step.motorcycle_failure`."""
+        name = ""
+        if code == fc.TOUCHED:
+            g = int(figure)
+            name = mujoco.mj_id2name(self.mjmodel, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+        return fc.plant_failure(code, figure, geom_name=name)
 
     def at_limit(self) -> np.ndarray | None:
         """(v_dot, delta_dot): the drive servo, and either steering servo, at its force or
         control range at the end of the last advance."""
-        sat = self._sat if self._sat_fresh else self._limits.saturated(self.mjdata)
+        sat = self.record.saturated
         return np.array([sat[0], sat[1] or sat[2]])
 
     def body_poses(self) -> tuple[FloatArray, FloatArray] | None:
         """World positions (nbody-1 x 3) and wxyz quaternions (nbody-1 x 4), world left out."""
-        d = self.mjdata
-        return np.array(d.xpos[1:]), np.array(d.xquat[1:])
+        nb = len(self.body_names)
+        pos, quat = np.empty((nb, 3)), np.empty((nb, 4))
+        POSES.run(self.backend)(self.record, pos, quat)
+        return pos, quat
 
 
-def _plant_kernels() -> Any:
-    """harness/plants/compiled/motorcycle.py, imported at first use (it imports numba)."""
-    global _KERNELS
-    if _KERNELS is None:
-        from unimoto.harness.plants.compiled import motorcycle
-
-        _KERNELS = motorcycle
-    return _KERNELS
-
-
-_KERNELS: Any = None
-
-
-def _kernels_enabled() -> bool:
-    """Whether runs take the compiled path (harness/compiled.py)."""
-    from unimoto.harness import compiled
-
-    return compiled.enabled()
+ADVANCE = entry(motorcycle_advance)
+STATE = entry(motorcycle_state)
+FAILURE = entry(motorcycle_failure)
+POSES = entry(motorcycle_poses)
+MEASURED_INPUT = entry(motorcycle_measured_input)

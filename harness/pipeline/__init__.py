@@ -1,0 +1,1 @@
+"""The control loop: one pipeline of five stages (sample, check, estimate, control, advance)."""

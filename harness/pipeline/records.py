@@ -1,0 +1,200 @@
+"""The records of a built setup, as the pipeline's stages take them.
+
+A built-in controller or filter becomes its record (harness/pipeline/components.py); a
+plugin has none (None), and the loop calls it between the stage kernels. The sensors
+become one record with the run's noise drawn beforehand from the scenario's generators,
+in the order the stages use it (a generator's draws do not depend on how they are
+grouped, so drawing a run's rows at once gives the numbers of drawing them step by step).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from unimoto.controllers.flatness import FlatnessController
+from unimoto.controllers.hinf import HinfController, LqrController
+from unimoto.estimators.ekf import EKF, process_noise
+from unimoto.estimators.hinf_kf import HInfinityKF
+from unimoto.harness.build import FeedforwardOnly, Setup
+from unimoto.harness.output.arrays import RunArrays
+from unimoto.harness.pipeline import components as comp
+from unimoto.harness.pipeline.stages import Sensors
+from unimoto.harness.references.table import TabulatedReference
+from unimoto.harness.sensors import Sensors as SensorSet
+from unimoto.models import vehicles
+from unimoto.models.base import FloatArray, Model
+from unimoto.models.belief import Belief
+from unimoto.models.errors import RiccatiInfeasible
+
+_POLICY = {"error": 0, "hold": 1, "raise_rho": 2}
+
+
+def is_riccati(ctrl: object, n: int) -> bool:
+    """Whether the controller solves a Riccati equation (it has a Q of the model's size)."""
+    Q = getattr(ctrl, "Q", None)
+    return isinstance(Q, np.ndarray) and Q.shape == (n, n)
+
+
+def feedforward_lead(ctrl: object) -> float:
+    """The lead [s] of a built-in H-infinity controller's feedforward (0 for others)."""
+    if type(ctrl) in (HinfController, LqrController) and ctrl.feedforward:  # type: ignore[attr-defined]
+        return float(ctrl.feedforward_lead)  # type: ignore[attr-defined]
+    return 0.0
+
+
+def flat_rows(ctrl: object, ref: TabulatedReference, t: FloatArray) -> FloatArray:
+    """(N x 6) the flat output's position, velocity, acceleration at t, for a built-in
+    flatness controller; (0 x 6) for others."""
+    if type(ctrl) is not FlatnessController:
+        return np.zeros((0, 6))
+    out = np.empty((len(t), 6))
+    for i, ti in enumerate(t):
+        p, v, a = ref.flat(float(ti))
+        out[i, 0:2], out[i, 2:4], out[i, 4:6] = p, v, a
+    return out
+
+
+def sensors_record(
+    sensors: SensorSet | None, n_steps: int, rng: np.random.Generator, rng_odo: np.random.Generator
+) -> Sensors:
+    """The sensors' record, with their noise of every control step (one row a step)."""
+    i64 = np.int64
+    if sensors is None:
+        z = np.zeros(0, dtype=i64)
+        return Sensors(z, np.zeros(0), z, np.zeros(0, dtype=bool), np.zeros((n_steps, 0)),
+                       z, np.zeros(0), z, np.zeros((n_steps, 0)))  # fmt: skip
+    st, ins = sensors.state, sensors.inputs
+    noise = rng.standard_normal((n_steps, len(st.idx)))
+    in_noise = (
+        rng_odo.standard_normal((n_steps, len(ins.idx)))
+        if len(ins.idx)
+        else np.zeros((n_steps, 0))
+    )
+    return Sensors(
+        idx=st.idx.astype(i64),
+        std=np.asarray(st.std, dtype=np.float64),
+        every=st.every.astype(i64),
+        angle=np.asarray(st.angle, dtype=np.bool_),
+        noise=noise,
+        in_idx=ins.idx.astype(i64),
+        in_std=np.asarray(ins.std, dtype=np.float64),
+        in_every=ins.every.astype(i64),
+        in_noise=in_noise,
+    )
+
+
+def filter_record(est: object, belief: Belief | None, n: int, dt: float) -> Any:
+    """The record of a built-in estimator after its reset (Q over the control period dt);
+    NoFilter without one; None for a plugin."""
+    if est is None:
+        return comp.NoFilter(np.zeros(0), np.zeros((0, 0)))
+    kind = type(est)
+    if kind not in (EKF, HInfinityKF):
+        return None
+    assert belief is not None
+    model: Model = est.model  # type: ignore[attr-defined]
+    common = dict(
+        code=model.code,
+        prm=model.prm,
+        mask=vehicles.angle_flags(model.code),
+        x=np.array(belief.x, dtype=np.float64),
+        P=np.array(belief.P, dtype=np.float64),
+        meas_std=np.asarray(est.meas_std, dtype=np.float64),  # type: ignore[attr-defined]
+        Q=process_noise(est.process_var, n, dt),  # type: ignore[attr-defined]
+        max_step=float(est.max_step),  # type: ignore[attr-defined]
+    )
+    if kind is EKF:
+        return comp.EkfRecord(**common)  # type: ignore[arg-type]
+    return comp.HinfKfRecord(
+        **common,  # type: ignore[arg-type]
+        theta=float(est.theta),  # type: ignore[attr-defined]
+        W=np.ascontiguousarray(est.W, dtype=np.float64),  # type: ignore[attr-defined]
+    )
+
+
+def controller_record(ctrl: object, model: Model) -> Any:
+    """The record of a built-in controller after its reset; None for a plugin."""
+    kind = type(ctrl)
+    if kind in (HinfController, LqrController):
+        c: Any = ctrl
+        m = model.m
+        if c.L is not None or c.solver != "fast":
+            return None
+        return comp.HinfRecord(
+            code=model.code,
+            prm=model.prm,
+            angles=vehicles.angle_flags(model.code),
+            feedforward=bool(c.feedforward),
+            Q=np.ascontiguousarray(c.Q, dtype=np.float64),
+            r=float(c.r),
+            rho=float(c.rho),
+            policy=_POLICY[c.on_infeasible],
+            rho_margin=float(c.rho_margin),
+            u_min=np.full(m, -np.inf) if c.u_min is None else np.asarray(c.u_min, np.float64),
+            u_max=np.full(m, np.inf) if c.u_max is None else np.asarray(c.u_max, np.float64),
+            rules=1,
+            u_prev=np.array(c._u_prev, dtype=np.float64),
+            P=np.array(c.Q, dtype=np.float64),
+            have_P=np.zeros(1, dtype=np.bool_),
+            rho_P=np.array([math.nan]),
+        )
+    if kind is FlatnessController:
+        c = ctrl
+        return comp.FlatnessRecord(
+            kp=float(c.kp), kd=float(c.kd), dt=float(c.dt), xi_min=float(c.xi_min),
+            xi=np.array([c.xi]), singular_events=np.zeros(1, dtype=np.int64),
+        )  # fmt: skip
+    if kind is FeedforwardOnly:
+        return comp.FeedforwardRecord(0)
+    return None
+
+
+def belief_record(belief: Belief, vel: FloatArray) -> Any:
+    """A plugin estimator's belief as the control stage reads a filter's."""
+    have = belief.velocity is not None
+    v = np.asarray(belief.velocity if have else vel, dtype=np.float64).copy()
+    return comp.BeliefRecord(
+        np.array(belief.x, dtype=np.float64), np.array(belief.P, dtype=np.float64), v,
+        np.array([have]),
+    )  # fmt: skip
+
+
+def all_built_in(setup: Setup) -> bool:
+    """Whether every stage of the setup is built in (the step is one kernel call)."""
+    model = setup.model
+    if not hasattr(setup.plant, "record"):
+        return False
+    est = setup.estimator
+    f = filter_record(est, Belief(np.zeros(model.n), np.eye(model.n)), model.n, 1.0)
+    return f is not None and controller_record(setup.controller, model) is not None
+
+
+def belief_of(f: Any) -> Belief | None:
+    """The belief a built-in filter's record holds now (None: no filter, or a plugin)."""
+    if f is None or isinstance(f, comp.NoFilter):
+        return None
+    return Belief(f.x.copy(), f.P.copy())
+
+
+def controller_error(ctrl: object, code: float, figure: float) -> Exception:
+    """The exception a built-in controller's refused step stands for."""
+    rho = float(getattr(ctrl, "rho", math.nan))
+    return RiccatiInfeasible(rho, f"the control step was refused (code {int(code)})")
+
+
+def filter_error(est: object, code: float) -> Exception:
+    """The exception a built-in filter's refused step stands for."""
+    from unimoto.models.errors import EstimatorError
+
+    return EstimatorError(f"the filter refused the step (code {int(code)})")
+
+
+def singular_events(ctrl: object, arrays: RunArrays) -> int | None:
+    """The flatness controller's guarded singular steps (None for other controllers)."""
+    counter = getattr(ctrl, "singular_events", None)
+    if type(ctrl) is FlatnessController:
+        return int(np.count_nonzero(arrays.singular))
+    return int(counter()) if callable(counter) else None

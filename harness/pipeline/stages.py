@@ -1,0 +1,238 @@
+"""The five stages of a control step, written once as kernels (models/kernel.py).
+
+    sample    the true state, velocity and body poses of the plant at t_k
+    check     a plant failure, or a vehicle far off its path, ends the run
+    estimate  measure (the noise drawn beforehand), update the filter, test observability
+    control   the controller's input and its per-step diagnostics
+    advance   hold the input (plus input noise) on the plant for one period, then predict
+
+`step.control_step` runs them all in one compiled call when every stage is built in;
+harness/loop.py runs them one by one around a plugin. Each returns a code
+(harness/pipeline/codes.py) and the figures its failure needs.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from unimoto.estimators.compiled.observability import unobservable_at
+from unimoto.harness.pipeline import codes
+from unimoto.harness.pipeline.components import (
+    control as controller_step,
+)
+from unimoto.harness.pipeline.components import (
+    filter_predict,
+    filter_update,
+    filter_velocity,
+)
+from unimoto.harness.pipeline.log import Log
+from unimoto.harness.plants import base as plant
+from unimoto.models import vehicles
+from unimoto.models.base import FloatArray
+from unimoto.models.kernel import kernel
+from unimoto.models.primitives import clock_gettime
+
+
+class Sensors(NamedTuple):
+    """The sensors as the stages read them (harness/sensors.py `Sensors`), with the noise of
+    the run drawn beforehand, one row per control step, from the scenario's generators.
+
+    idx, std, every, angle (k,): the measured states, their noise std, their period in
+    control steps, whether each is an angle; noise (n_steps x k): standard normal draws.
+    in_idx, in_std, in_every (k_in,), in_noise (n_steps x k_in): the same for the input
+    channels (odometry, gyro), which replace the commanded input in the prediction.
+    """
+
+    idx: np.ndarray
+    std: FloatArray
+    every: np.ndarray
+    angle: np.ndarray
+    noise: FloatArray
+    in_idx: np.ndarray
+    in_std: FloatArray
+    in_every: np.ndarray
+    in_noise: FloatArray
+
+
+class Run(NamedTuple):
+    """What every stage of a run shares.
+
+    code, prm: the paper model (models/vehicles.py); dt: the control period [s]; bound: the
+    position error that counts as diverged [m]; C_obs (k x n): the measured rows of I (the
+    observability test's C); obs_counts (n + 2,): the steps each state was unobservable,
+    the smallest rank seen and the steps tested; u_prev (m,): the last input (the operating point of the
+    observability test); u_noise (n_steps x m): the input noise, noisy: whether there is
+    any; spent (4,): seconds in the plant, estimator, observability and controller stages;
+    ts (2,) int64: the clock's scratch timespec.
+    """
+
+    code: int
+    prm: FloatArray
+    dt: float
+    bound: float
+    C_obs: FloatArray
+    obs_counts: np.ndarray
+    u_prev: FloatArray
+    u_noise: FloatArray
+    noisy: bool
+    spent: FloatArray
+    ts: np.ndarray
+
+
+PLANT_S, ESTIMATOR_S, OBSERVABILITY_S, CONTROLLER_S = 0, 1, 2, 3
+
+
+@kernel
+def now(run: Run) -> float:
+    """Seconds on the monotonic clock."""
+    clock_gettime(1, run.ts.ctypes.data)
+    return float(run.ts[0]) + 1e-9 * float(run.ts[1])
+
+
+@kernel
+def sample(k: int, p: object, log: Log, t: float) -> None:
+    """Sample k at t: the true state, the planar velocity, the body poses."""
+    log.t[k] = t
+    plant.state(p, log.x[k], log.vel[k])
+    if log.body_pos.shape[0]:
+        plant.poses(p, log.body_pos[k], log.body_quat[k])
+
+
+@kernel
+def check(k: int, p: object, log: Log, geoms: np.ndarray, run: Run) -> tuple[int, float, float]:
+    """GO, or PLANT (its code and figure) or DIVERGED (the position error [m])."""
+    code, figure = plant.failure(p, geoms)
+    if code != 0:
+        return codes.PLANT, float(code), figure
+    dx, dy = log.x[k, 0] - log.x_ref[k, 0], log.x[k, 1] - log.x_ref[k, 1]
+    err = np.hypot(dx, dy)
+    if not err < run.bound:
+        return codes.DIVERGED, err, 0.0
+    return codes.GO, 0.0, 0.0
+
+
+@kernel
+def measure(k: int, s: Sensors, x: FloatArray) -> tuple[FloatArray, np.ndarray]:
+    """(z, idx) due at step k: x[idx] plus noise, angles wrapped (`sensors.Channels.sample`)."""
+    n_due = 0
+    for c in range(len(s.idx)):
+        if k % s.every[c] == 0:
+            n_due += 1
+    z = np.empty(n_due)
+    idx = np.empty(n_due, dtype=np.int64)
+    j = 0
+    for c in range(len(s.idx)):
+        if k % s.every[c] == 0:
+            v = x[s.idx[c]] + s.noise[k, c] * s.std[c]
+            z[j] = vehicles.wrap(v) if s.angle[c] else v
+            idx[j] = s.idx[c]
+            j += 1
+    return z, idx
+
+
+@kernel
+def estimate(k: int, f: object, s: Sensors, log: Log, run: Run) -> tuple[int, float, float]:
+    """Measure, update the filter, record its rows, test observability at the estimate."""
+    z, idx = measure(k, s, log.x[k])
+    if log.x_prior.shape[0]:
+        log.x_prior[k] = f.x
+        log.P_prior[k] = f.P
+        for j in range(len(idx)):
+            log.z_meas[k, idx[j]] = z[j]
+    code, figure = filter_update(f, z, idx)
+    if code != codes.GO:
+        return code, figure, 0.0
+    return belief(k, f, log, run)
+
+
+@kernel
+def belief(k: int, f: object, log: Log, run: Run) -> tuple[int, float, float]:
+    """Record the filter's belief at step k, check it, and test observability there."""
+    log.x_hat[k] = f.x
+    if log.P_hat.shape[0]:
+        log.P_hat[k] = f.P
+    filter_velocity(f, log.vel_hat[k])
+    n = len(f.x)
+    for j in range(n):
+        if not np.isfinite(f.x[j]):
+            return codes.ESTIMATE_NOT_FINITE, 0.0, 0.0
+    c0 = now(run)
+    observe(f.x, run)
+    run.spent[OBSERVABILITY_S] += now(run) - c0
+    return codes.GO, 0.0, 0.0
+
+
+@kernel
+def observe(x: FloatArray, run: Run) -> None:
+    """The observability rank test at (x, u_prev), counted into run.obs_counts."""
+    n = len(x)
+    flags = unobservable_at(run.code, run.prm, x, run.u_prev, run.C_obs, 1e-9)
+    missing = 0
+    for j in range(n):
+        if flags[j]:
+            run.obs_counts[j] += 1
+            missing += 1
+    run.obs_counts[n] = min(run.obs_counts[n], n - missing)
+    run.obs_counts[n + 1] += 1
+
+
+@kernel
+def control(k: int, c: object, f: object, log: Log, run: Run) -> tuple[int, float, float]:
+    """The controller's input at step k from the belief (the filter's, or the true state),
+    checked finite; the velocity the estimate implies where the filter has none."""
+    if log.x_hat.shape[0]:
+        x = f.x.copy()
+        vel = log.vel_hat[k].copy()
+        have_vel = filter_velocity(f, vel)
+    else:
+        x = log.x[k].copy()
+        vel = log.vel[k].copy()
+        have_vel = True
+    code, f1, f2 = controller_step(c, k, x, vel, have_vel, log)
+    if code != codes.GO:
+        return code, f1, f2
+    u = log.u[k]
+    for j in range(len(u)):
+        if not np.isfinite(u[j]):
+            return codes.INPUT_NOT_FINITE, 0.0, 0.0
+    if log.x_hat.shape[0] and not have_vel:
+        xd = vehicles.f(run.code, run.prm, x, u)
+        log.vel_hat[k, 0] = xd[0]
+        log.vel_hat[k, 1] = xd[1]
+    return codes.GO, 0.0, 0.0
+
+
+@kernel
+def advance(k: int, p: object, log: Log, run: Run) -> None:
+    """Hold u[k] plus the input noise on the plant for one period; its limits at the end."""
+    u = log.u[k].copy()
+    if run.noisy:
+        u = u + run.u_noise[k]
+    plant.advance(p, u, run.dt)
+    if log.at_limit.shape[0]:
+        lim = np.zeros(len(u), dtype=np.bool_)
+        if plant.at_limit(p, lim):
+            log.at_limit[k] = lim
+    run.u_prev[:] = log.u[k]
+
+
+@kernel
+def prediction_input(k: int, p: object, s: Sensors, u: FloatArray) -> FloatArray:
+    """The input the filter predicts with: the command u, with the due input channels
+    (odometry, gyro) measured on what the vehicle executed in their place."""
+    out = u.copy()
+    if len(s.in_idx):
+        executed = np.empty(len(u))
+        plant.measured_input(p, executed)
+        for c in range(len(s.in_idx)):
+            if k % s.in_every[c] == 0:
+                out[s.in_idx[c]] = executed[s.in_idx[c]] + s.in_noise[k, c] * s.in_std[c]
+    return out
+
+
+@kernel
+def predict(k: int, p: object, f: object, s: Sensors, log: Log, run: Run) -> tuple[int, float]:
+    """The filter's time update over the period with `prediction_input`."""
+    return filter_predict(f, prediction_input(k, p, s, log.u[k]), run.dt)
