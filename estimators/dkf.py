@@ -36,7 +36,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from unimoto.estimators.ekf import check_belief_init, check_idx, check_meas_std, meas_noise
+from unimoto.estimators.checks import (
+    check_belief_init,
+    check_idx,
+    check_meas_std,
+    check_measured_std,
+)
+from unimoto.estimators.propagation import meas_noise
 from unimoto.models.base import FloatArray, Model, wrap_angle
 from unimoto.models.belief import Belief
 from unimoto.models.errors import EstimatorError
@@ -224,7 +230,8 @@ class DerivativeFreeKF:
         if i.size == 0:
             return self.belief
         check_channels(self.model, [self.model.state_names[k] for k in i])
-        R = meas_noise(self.meas_std, i, self.model.state_names)
+        check_measured_std(self.meas_std, i, self.model.state_names)
+        R = meas_noise(self.meas_std, i)
         H = np.zeros((i.size, 4))
         H[np.arange(i.size), [_ROWS[int(k)] for k in i]] = 1.0  # eq. 7.57's C, rows named by idx
         self._kf.update(zz, R=R, H=H)

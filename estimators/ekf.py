@@ -1,225 +1,213 @@
-"""Extended Kalman filter on a paper model (eqs. 7.59-7.64), built on filterpy.
+"""Extended Kalman filter on a paper model (eqs. 7.59-7.64), as kernels (models/kernel.py).
 
-The mean is propagated through the nonlinear model (RK4, input held over dt); the
-covariance through the first-order transition A = I + dt Jx (eq. 7.63, generalized
-to any `Model`). Measurements select states by index: C = rows of I (eq. 7.64).
-Innovations of angle states (theta, psi, phi, delta) are wrapped to [-pi, pi).
+Time update (eq. 7.61): the mean through the nonlinear model (RK4, input held over dt),
+the covariance through the first-order transition A = I + dt Jx (eq. 7.63):
+  x^- = RK4 of f over dt,  P^- = A P A' + Q,  Q = diag(process_var) dt.
+Measurement update (eq. 7.64) with C = I[idx], R = diag(meas_std[idx]^2):
+  y = wrap(z - C x^-)  (angle innovations wrapped to [-pi, pi))
+  S = C P C' + R,  K = P C' S^-1  (S^-1 as scipy.linalg.inv computes it)
+  x = x^- + K y,   P = (I - K C) P (I - K C)' + K R K'  (Joseph form)
+This is the arithmetic of filterpy's ExtendedKalmanFilter, which the tests use as the
+oracle; the package does not run filterpy.
 
-The helpers at the top (noise matrices, index checks, propagation) are shared by the
-other filters of this package.
+The filter's parameters and belief live in an `EkfRecord`; `predict` and `update` are the
+kernels that advance it in place and return a status code (OK, or a refusal that the
+`EKF` object turns into an exception through `ERRORS`).
 """
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable, Sequence
-from functools import partial
+from typing import NamedTuple
 
 import numpy as np
 
-from unimoto.models.base import FloatArray, Model, rk4_step, wrap_angle
+from unimoto.estimators.checks import (
+    DEFAULT_PROCESS_VAR,
+    angle_mask,
+    bad_meas_std,
+    check_backend,
+    check_belief_init,
+    check_idx,
+    check_meas_std,
+    check_process_var,
+    kernel_model,
+)
+from unimoto.estimators.propagation import (
+    meas_noise,
+    measured_std_ok,
+    process_noise,
+    propagate,
+    residual,
+    selection,
+    transition,
+    wrap_states,
+)
+from unimoto.models.base import FloatArray, Model
 from unimoto.models.belief import Belief
-from unimoto.models.errors import EstimatorError
+from unimoto.models.kernel import Backend, entry, kernel
+from unimoto.models.linalg import inv_as_scipy
 
-DEFAULT_PROCESS_VAR = 0.1  # per second: 1e-3 per step at 100 Hz, the seed's sigma^2 (eq. 7.63 text)
+__all__ = [
+    "BAD_MEAS_STD",
+    "DEFAULT_PROCESS_VAR",
+    "EKF",
+    "ERRORS",
+    "OK",
+    "SINGULAR_S",
+    "EkfRecord",
+    "gain_update",
+    "predict",
+    "predict_belief",
+    "update",
+    "update_belief",
+]
+
+# Status codes of the kernels.
+OK = 0
+BAD_MEAS_STD = 1  # a measured state's meas_std is not finite and > 0
+SINGULAR_S = 2  # the innovation covariance S = C P C' + R is singular
 
 
-# --------------------------------------------------------------------------- shared helpers
+class EkfRecord(NamedTuple):
+    """An EKF's parameters and belief (the arrays x and P are updated in place).
 
-
-def process_noise(
-    process_var: float | Sequence[float] | FloatArray, n: int, dt: float
-) -> FloatArray:
-    """Q (n x n) over one step: diag(process_var) * dt.
-
-    process_var is the intensity of white process noise per state, per second
-    ([state unit]^2 / s), so the filter behaves the same at any loop rate. The seed's
-    sigma^2 = 1e-3 per step at 100 Hz is process_var = 0.1.
+    code, prm: the model's kernel code and parameters (N_PRM,) (models/vehicles.py).
+    angles: (n,) bool, True for the angle states.
+    process_var: (n,) process-noise intensity per second ([unit]^2 / s).
+    meas_std: (n,) measurement noise std per state (used where measured).
+    max_step: the largest RK4 step of the mean propagation [s].
+    x: (n,) the mean; P: (n x n) its covariance.
     """
-    q = np.broadcast_to(np.asarray(process_var, dtype=np.float64), (n,))
-    return np.diag(q * dt)
+
+    code: int
+    prm: FloatArray
+    angles: np.ndarray
+    process_var: FloatArray
+    meas_std: FloatArray
+    max_step: float
+    x: FloatArray
+    P: FloatArray
 
 
-def check_process_var(process_var: float | Sequence[float] | FloatArray, n: int) -> FloatArray:
-    """process_var as an (n,) array; raise EstimatorError unless finite and >= 0."""
-    q = np.asarray(process_var, dtype=np.float64)
-    if q.ndim > 1 or (q.ndim == 1 and q.shape != (n,)):
-        raise EstimatorError(f"process_var must be a float or have shape ({n},), got {q.shape}")
-    q = np.broadcast_to(q, (n,)).copy()
-    if not np.all(np.isfinite(q)) or np.any(q < 0.0):
-        raise EstimatorError(f"process_var must be finite and >= 0, got {q}")
-    return q
+# --------------------------------------------------------------------------- the algorithm
 
 
-def check_meas_std(meas_std: Sequence[float] | FloatArray, n: int) -> FloatArray:
-    """meas_std as an (n,) float array (entries of unmeasured states are not used)."""
-    s = np.asarray(meas_std, dtype=np.float64)
-    if s.shape != (n,):
-        raise EstimatorError(f"meas_std must have shape ({n},) (one per state), got {s.shape}")
-    return s.copy()
-
-
-def check_idx(
-    idx: Sequence[int] | FloatArray, z: Sequence[float] | FloatArray, n: int
-) -> tuple[np.ndarray, FloatArray]:
-    """Validate measured indices idx (k,) and measurements z (k,); return them as arrays."""
-    i = np.asarray(idx)
-    zz = np.asarray(z, dtype=np.float64).reshape(-1)
-    if i.size == 0:
-        return np.zeros(0, dtype=np.intp), zz[:0]
-    if i.ndim != 1 or not np.all(np.equal(np.mod(i, 1), 0)):
-        raise EstimatorError(f"idx must be a 1-D array of state indices, got {idx!r}")
-    i = i.astype(np.intp)
-    if np.any(i < 0) or np.any(i >= n) or len(set(i.tolist())) != i.size:
-        raise EstimatorError(f"idx must hold distinct state indices in [0, {n}), got {i.tolist()}")
-    if zz.shape != i.shape:
-        raise EstimatorError(f"z has shape {zz.shape} but idx names {i.size} states")
-    return i, zz
-
-
-def meas_noise(meas_std: FloatArray, idx: np.ndarray, state_names: Sequence[str]) -> FloatArray:
-    """R (k x k) = diag(meas_std[idx]^2); raise EstimatorError for a non-positive std."""
-    s = meas_std[idx]
-    bad = [state_names[i] for i, si in zip(idx, s, strict=True) if not (np.isfinite(si) and si > 0)]
-    if bad:
-        raise EstimatorError(f"meas_std must be finite and > 0 for measured states: {bad}")
-    return np.diag(s**2)
-
-
-def selection_matrix(idx: np.ndarray, n: int) -> FloatArray:
-    """C (k x n): the rows of I named by idx (eq. 7.64)."""
-    return np.asarray(np.eye(n)[idx], dtype=np.float64)
-
-
-def angle_mask(model: Model) -> np.ndarray:
-    """(n,) bool, True for the model's angle states."""
-    mask = np.zeros(model.n, dtype=bool)
-    mask[list(model.angle_states)] = True
-    return mask
-
-
-def wrap_states(x: FloatArray, mask: np.ndarray) -> FloatArray:
-    """x (n,) with the entries flagged in mask wrapped to [-pi, pi)."""
-    out = np.array(x, dtype=np.float64)
-    out[mask] = wrap_angle(out[mask])
-    return out
-
-
-def residual(a: FloatArray, b: FloatArray, mask: np.ndarray) -> FloatArray:
-    """a - b (k,), angle entries (mask (k,)) wrapped to [-pi, pi)."""
-    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
-    d[mask] = wrap_angle(d[mask])
-    return d
-
-
-def propagate(
-    model: Model, x: FloatArray, u: FloatArray, dt: float, *, max_step: float = 0.01
-) -> FloatArray:
-    """x(t + dt) of x_dot = f(x, u), u held, by RK4 in ceil(dt / max_step) equal steps."""
-    steps = max(1, int(np.ceil(dt / max_step - 1e-9)))
-    h = dt / steps
-    x = np.asarray(x, dtype=np.float64)
-    u = np.asarray(u, dtype=np.float64)
-    for _ in range(steps):
-        x = rk4_step(model.f, x, u, h)
-    return x
-
-
-def transition(model: Model, x: FloatArray, u: FloatArray, dt: float) -> FloatArray:
-    """A (n x n) = I + dt Jx(x, u): the first-order discrete transition (eq. 7.63)."""
-    jx, _ = model.jacobians(np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64))
-    return np.eye(model.n) + dt * np.asarray(jx)
-
-
-def check_belief_init(x0: FloatArray, P0: FloatArray, n: int) -> tuple[FloatArray, FloatArray]:
-    """x0 (n,), P0 (n x n) as float arrays; raise EstimatorError on wrong shapes / non-finite."""
-    x = np.array(x0, dtype=np.float64).reshape(-1)
-    P = np.array(P0, dtype=np.float64)
-    if x.shape != (n,) or P.shape != (n, n):
-        raise EstimatorError(f"reset needs x0 ({n},) and P0 ({n}x{n}), got {x.shape}, {P.shape}")
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
-        raise EstimatorError("reset: x0 and P0 must be finite")
-    return x, P
-
-
-# --------------------------------------------------------------------------- functional EKF
-
-
-def ekf_predict(
-    model: Model,
+@kernel
+def predict_belief(
+    code: int,
+    prm: FloatArray,
+    angles: np.ndarray,
     x: FloatArray,
     P: FloatArray,
     u: FloatArray,
     dt: float,
     Q: FloatArray,
-    *,
-    max_step: float = 0.01,
+    max_step: float,
 ) -> tuple[FloatArray, FloatArray]:
-    """Time update (eq. 7.61): x^- = RK4 of the model over dt, P^- = A P A' + Q.
+    """Time update (eq. 7.61): (x^- (n,), P^- (n x n)) from x (n,), P, u (m,) over dt [s].
 
-    x (n,), P (n x n), u (m,), Q (n x n) -> (x^- (n,), P^- (n x n)); A = I + dt Jx at (x, u).
+    A = I + dt Jx at (x, u) (eq. 7.63); x^- by RK4 in steps of at most max_step, wrapped.
     """
-    from filterpy.kalman import predict as kf_predict  # filterpy loads scipy.stats: on use
-
-    A = transition(model, x, u, dt)  # eq. 7.63
-    _, P_minus = kf_predict(x, P, A, Q)  # P^- = A P A' + Q
-    x_minus = wrap_states(propagate(model, x, u, dt, max_step=max_step), angle_mask(model))
+    A = transition(code, prm, x, u, dt)
+    x_minus = wrap_states(propagate(code, prm, x, u, dt, max_step), angles)
+    P_minus = (A @ P) @ A.T + Q  # P^- = A P A' + Q (filterpy: dot(F, P).dot(F.T) + Q)
     return x_minus, P_minus
 
 
-def ekf_update(
-    x: FloatArray,
-    P: FloatArray,
-    z: FloatArray,
-    idx: np.ndarray,
-    R: FloatArray,
-    mask: np.ndarray,
-) -> tuple[FloatArray, FloatArray]:
-    """Measurement update with C = I[idx] (eq. 7.64) and wrapped angle innovations.
+@kernel
+def gain_update(
+    x: FloatArray, P: FloatArray, y: FloatArray, C: FloatArray, R: FloatArray
+) -> tuple[int, FloatArray, FloatArray]:
+    """Kalman measurement update of x (n,), P (n x n) with the innovation y (k,), output
+    matrix C (k x n) and noise R (k x k): (status, x, P), status SINGULAR_S when S is."""
+    n = len(x)
+    PHT = P @ C.T  # P C'
+    S = C @ PHT + R  # S = C P C' + R
+    info, SI = inv_as_scipy(S)  # filterpy: scipy.linalg.inv(S)
+    if info != 0:
+        return SINGULAR_S, x, P
+    K = PHT @ SI  # K = P C' S^-1
+    x_new = x + K @ y  # x = x^- + K y
+    I_KH = np.eye(n) - K @ C
+    P_new = (I_KH @ P) @ I_KH.T + (K @ R) @ K.T  # Joseph form
+    return OK, x_new, P_new
 
-    x (n,), P (n x n), z (k,), idx (k,), R (k x k), mask (n,) angle flags
-    -> (x (n,), P (n x n)). filterpy's functional update forms y = z - C x; it is given
-    z' = C x + wrap(z - C x) so that y is the wrapped innovation.
-    """
-    if idx.size == 0:
-        return x, P
-    from filterpy.kalman import update as kf_update
 
-    C = selection_matrix(idx, len(x))
-    y = residual(z, x[idx], mask[idx])
-    x_new, P_new = kf_update(x, P, x[idx] + y, R, C)  # K = P C' S^-1; Joseph form for P
-    return wrap_states(x_new, mask), P_new
+@kernel
+def update_belief(
+    angles: np.ndarray, x: FloatArray, P: FloatArray, z: FloatArray, idx: np.ndarray, R: FloatArray
+) -> tuple[int, FloatArray, FloatArray]:
+    """Measurement update (eq. 7.64) of x (n,), P with z (k,) of the states idx (k,), noise
+    R (k x k): C = I[idx], the wrapped innovation; (status, x wrapped, P)."""
+    C = selection(idx, len(x))
+    y = residual(z, x[idx], angles[idx])
+    status, x_new, P_new = gain_update(x, P, y, C, R)
+    if status != OK:
+        return status, x, P
+    return OK, wrap_states(x_new, angles), P_new
+
+
+@kernel
+def predict(rec: EkfRecord, u: FloatArray, dt: float) -> int:
+    """The record's belief over dt [s] with u (m,) held (eq. 7.61), in place; OK."""
+    Q = process_noise(rec.process_var, dt)
+    x, P = predict_belief(rec.code, rec.prm, rec.angles, rec.x, rec.P, u, dt, Q, rec.max_step)
+    rec.x[:] = x
+    rec.P[:, :] = P
+    return OK
+
+
+@kernel
+def update(rec: EkfRecord, z: FloatArray, idx: np.ndarray) -> int:
+    """Fuse z (k,) of the distinct states idx (k,) into the record's belief (eq. 7.64), in
+    place; OK, or BAD_MEAS_STD / SINGULAR_S (the belief unchanged). No-op for k = 0."""
+    if len(idx) == 0:
+        return OK
+    if not measured_std_ok(rec.meas_std, idx):
+        return BAD_MEAS_STD
+    R = meas_noise(rec.meas_std, idx)
+    status, x, P = update_belief(rec.angles, rec.x, rec.P, z, idx, R)
+    if status != OK:
+        return status
+    rec.x[:] = x
+    rec.P[:, :] = P
+    return OK
+
+
+PREDICT = entry(predict)
+UPDATE = entry(update)
 
 
 # --------------------------------------------------------------------------- the object
 
 
-@functools.cache
-def _model_mean_ekf() -> type:
-    """filterpy's EKF with the prior mean taken from the nonlinear model (its documented
-    hook); made at first use, as filterpy's import loads scipy.stats (about 18 MB)."""
-    from filterpy.kalman import ExtendedKalmanFilter
+def _singular_s(ekf: EKF, idx: np.ndarray) -> Exception:
+    return np.linalg.LinAlgError("singular matrix")  # what scipy.linalg.inv raised
 
-    class ModelMeanEKF(ExtendedKalmanFilter):  # type: ignore[misc]
-        x: FloatArray
-        mean_step: Callable[[FloatArray, FloatArray], FloatArray]
 
-        def predict_x(self, u: FloatArray = 0) -> None:  # type: ignore[assignment]
-            self.x = self.mean_step(self.x, u)
-
-    return ModelMeanEKF
+# The exception of each refusal code of the kernels (one table).
+ERRORS: dict[int, Callable[[EKF, np.ndarray], Exception]] = {
+    BAD_MEAS_STD: lambda ekf, idx: bad_meas_std(ekf.meas_std, idx, ekf.model.state_names),
+    SINGULAR_S: _singular_s,
+}
 
 
 class EKF:
     """Extended Kalman filter on `model` (Estimator protocol).
 
     Keyword-only:
-      model: the paper model (any n; unicycle n = 3, motorcycle n = 7).
+      model: a built-in paper model (unicycle n = 3, car, motorcycle n = 7).
       meas_std: (n,) measurement noise std per state, in the state's unit; only the
         entries of measured states are used, R = diag(meas_std[idx]^2).
       process_var: float or (n,): Q diagonal per second ([unit]^2/s); Q = diag * dt.
       max_step: largest RK4 step of the mean propagation [s].
+      backend: "compiled" (the kernels compiled by numba) or "interpreted" (as written).
     """
+
+    model: Model
+    backend: Backend
+    record: EkfRecord
 
     def __init__(
         self,
@@ -228,51 +216,55 @@ class EKF:
         meas_std: Sequence[float] | FloatArray,
         process_var: float | Sequence[float] | FloatArray = DEFAULT_PROCESS_VAR,
         max_step: float = 0.01,
+        backend: Backend = "compiled",
     ) -> None:
+        code, prm = kernel_model(model, "the EKF")
+        n = model.n
         self.model = model
-        self.meas_std = check_meas_std(meas_std, model.n)
-        self.process_var = check_process_var(process_var, model.n)
-        self.max_step = float(max_step)
-        self._mask = angle_mask(model)
-        self._kf = _model_mean_ekf()(dim_x=model.n, dim_z=model.n)
-        self._kf.x = np.zeros(model.n)
-        self._kf.P = np.eye(model.n)
+        self.backend = check_backend(backend)
+        self.record = EkfRecord(
+            code=code,
+            prm=prm,
+            angles=angle_mask(model),
+            process_var=check_process_var(process_var, n),
+            meas_std=check_meas_std(meas_std, n),
+            max_step=float(max_step),
+            x=np.zeros(n),
+            P=np.eye(n),
+        )
+
+    @property
+    def meas_std(self) -> FloatArray:
+        """(n,) measurement noise std per state."""
+        return self.record.meas_std
+
+    @property
+    def process_var(self) -> FloatArray:
+        """(n,) process-noise intensity per second."""
+        return self.record.process_var
+
+    @property
+    def max_step(self) -> float:
+        """The largest RK4 step of the mean propagation [s]."""
+        return self.record.max_step
 
     def reset(self, x0: FloatArray, P0: FloatArray) -> Belief:
         x, P = check_belief_init(x0, P0, self.model.n)
-        self._kf.x = wrap_states(x, self._mask)
-        self._kf.P = P
+        self.record.x[:] = wrap_states(x, self.record.angles)
+        self.record.P[:, :] = P
         return self.belief
 
     def predict(self, u: FloatArray, dt: float) -> Belief:
-        u = np.asarray(u, dtype=np.float64)
-        kf = self._kf
-        kf.F = transition(self.model, kf.x, u, dt)  # A = I + dt Jx (eq. 7.63)
-        kf.Q = process_noise(self.process_var, self.model.n, dt)
-        kf.mean_step = partial(self._mean_step, dt=dt)
-        kf.predict(u)  # x^- = model over dt; P^- = A P A' + Q
+        PREDICT.run(self.backend)(self.record, np.ascontiguousarray(u, dtype=np.float64), float(dt))
         return self.belief
-
-    def _mean_step(self, x: FloatArray, u: FloatArray, *, dt: float) -> FloatArray:
-        return wrap_states(propagate(self.model, x, u, dt, max_step=self.max_step), self._mask)
 
     def update(self, z: FloatArray, idx: FloatArray) -> Belief:
         i, zz = check_idx(idx, z, self.model.n)
-        if i.size == 0:
-            return self.belief
-        R = meas_noise(self.meas_std, i, self.model.state_names)
-        C = selection_matrix(i, self.model.n)
-        zmask = self._mask[i]
-        self._kf.update(
-            zz,
-            HJacobian=lambda _x: C,  # eq. 7.64
-            Hx=lambda x: x[i],
-            R=R,
-            residual=lambda a, b: residual(a, b, zmask),
-        )
-        self._kf.x = wrap_states(self._kf.x, self._mask)
+        status = UPDATE.run(self.backend)(self.record, zz, i)
+        if status != OK:
+            raise ERRORS[status](self, i)
         return self.belief
 
     @property
     def belief(self) -> Belief:
-        return Belief(np.array(self._kf.x, dtype=np.float64), np.array(self._kf.P))
+        return Belief(self.record.x.copy(), self.record.P.copy())

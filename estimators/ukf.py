@@ -11,13 +11,17 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from unimoto.estimators.ekf import (
+from unimoto.estimators.checks import (
     DEFAULT_PROCESS_VAR,
     angle_mask,
     check_belief_init,
     check_idx,
     check_meas_std,
+    check_measured_std,
     check_process_var,
+    kernel_model,
+)
+from unimoto.estimators.propagation import (
     meas_noise,
     process_noise,
     propagate,
@@ -63,6 +67,7 @@ class UKF:
         max_step: float = 0.01,
     ) -> None:
         n = model.n
+        self._code, self._prm = kernel_model(model, "the UKF")
         self.model = model
         self.meas_std = check_meas_std(meas_std, n)
         self.process_var = check_process_var(process_var, n)
@@ -91,7 +96,7 @@ class UKF:
         self._ukf.state_add = lambda x, dx: wrap_states(np.asarray(x) + dx, mask)
 
     def _fx(self, x: FloatArray, dt: float, u: FloatArray) -> FloatArray:
-        return propagate(self.model, x, u, dt, max_step=self.max_step)
+        return propagate(self._code, self._prm, x, u, dt, self.max_step)
 
     def reset(self, x0: FloatArray, P0: FloatArray) -> Belief:
         x, P = check_belief_init(x0, P0, self.model.n)
@@ -100,7 +105,7 @@ class UKF:
         return self.belief
 
     def predict(self, u: FloatArray, dt: float) -> Belief:
-        self._ukf.Q = process_noise(self.process_var, self.model.n, dt)
+        self._ukf.Q = process_noise(self.process_var, dt)
         self._ukf.predict(dt=dt, u=np.asarray(u, dtype=np.float64))
         return self.belief
 
@@ -108,7 +113,8 @@ class UKF:
         i, zz = check_idx(idx, z, self.model.n)
         if i.size == 0:
             return self.belief
-        R = meas_noise(self.meas_std, i, self.model.state_names)
+        check_measured_std(self.meas_std, i, self.model.state_names)
+        R = meas_noise(self.meas_std, i)
         zmask = self._mask[i]
         ukf = self._ukf
         ukf.residual_z = lambda a, b: residual(a, b, zmask)

@@ -1,7 +1,7 @@
 """The compiled path: whether it runs, and compiling (or loading) its kernels once.
 
 The built-in controllers and estimators have compiled twins (controllers/compiled,
-estimators/compiled) that give the reference implementation's results bit for bit (every
+estimators: kernels) that give the reference implementation's results bit for bit (every
 shipped scenario, full length, metrics and trajectories: tests/test_compiled_path.py).
 UNIMOTO_COMPILED=1 in the environment runs them, UNIMOTO_COMPILED=0 the reference path
 (the pure-Python code); unset, DEFAULT decides. A plugin, or a component without a twin,
@@ -60,13 +60,13 @@ def warm() -> float:
     if _warm_s is not None:
         return 0.0
     t0 = time.perf_counter()
-    from unimoto.estimators.compiled import propagation
+    from unimoto.estimators.observability import UNOBSERVABLE_AT
     from unimoto.models import vehicles
     from unimoto.models.compiled import jit
 
     x3, u2 = np.array([0.0, 0.0, 0.1]), np.array([1.0, 0.1])
-    propagation.transition(vehicles.UNICYCLE, np.zeros(6), x3, u2, 0.01)
-    cold = sum(propagation.transition.stats.cache_misses.values()) > 0
+    UNOBSERVABLE_AT.run("compiled")(vehicles.UNICYCLE, np.zeros(6), x3, u2, np.eye(3)[:2], 1e-9)
+    cold = UNOBSERVABLE_AT.cache_misses > 0
     if cold:
         where = jit.cache_dir() or "__pycache__ beside the installed sources"
         print(
@@ -125,8 +125,11 @@ def _call_stage() -> None:
     """One call of each stage-loop kernel with the loop's argument types."""
     from unimoto.controllers.compiled import flatness, hinf
     from unimoto.controllers.compiled import riccati as cr
-    from unimoto.estimators.compiled import ekf, hinf_kf, observability
+    from unimoto.estimators.ekf import EKF
+    from unimoto.estimators.hinf_kf import HInfinityKF
+    from unimoto.estimators.observability import UNOBSERVABLE_AT
     from unimoto.models import vehicles
+    from unimoto.models.motorcycle import motorcycle_model
 
     prm = np.array([1.4, 0.6, 0.55, 9.81, 0.0, 0.0])
     x = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 4.0, 0.0])
@@ -135,18 +138,18 @@ def _call_stage() -> None:
     Q = np.eye(7)
     idx = np.array([0, 1], dtype=np.int64)
     z = np.zeros(2)
-    R = np.eye(2) * 0.01
     P = np.eye(7)
     inf = np.full(2, np.inf)
     hinf.step(
         vehicles.MOTORCYCLE, prm, mask, x, u, x, u, True, Q, 0.1, 10.0, 2, 1.5, False, Q,
         math.nan, -inf, inf, cr.RULES,
     )  # fmt: skip
-    ekf.predict(vehicles.MOTORCYCLE, prm, mask, x, P, u, 0.01, Q, 0.01)
-    ekf.update(mask, x, P, z, idx, R)
-    hinf_kf.predict(vehicles.MOTORCYCLE, prm, mask, x, P, u, 0.01, Q, 0.01)
-    hinf_kf.update(mask, x, P, z, idx, R, 0.0, P)
-    observability.unobservable_at(vehicles.MOTORCYCLE, prm, x, u, np.eye(7)[:2], 1e-9)
+    moto = motorcycle_model()
+    for est in (EKF(model=moto, meas_std=np.ones(7)), HInfinityKF(model=moto, meas_std=np.ones(7))):
+        est.reset(x, P)
+        est.predict(u, 0.01)
+        est.update(z, idx.astype(np.float64))
+    UNOBSERVABLE_AT.run("compiled")(vehicles.MOTORCYCLE, prm, x, u, np.eye(7)[:2], 1e-9)
     v2 = np.zeros(2)
     flatness.step(x[:3].copy(), v2, False, v2, v2, v2, 1.0, 6.0, 5.0, 0.01, 0.1)
 
@@ -182,7 +185,7 @@ def _call_fused() -> None:
     predictions it is paired with."""
     from unimoto.controllers.compiled import fused
     from unimoto.controllers.compiled import riccati as cr
-    from unimoto.estimators.compiled import ekf, hinf_kf
+    from unimoto.harness.fused import fused_predict
     from unimoto.models import vehicles
 
     prm = np.array([1.4, 0.6, 0.55, 9.81, 0.0, 0.0])
@@ -190,8 +193,8 @@ def _call_fused() -> None:
     u = np.array([0.0, 0.01])
     mask = vehicles.angle_flags(vehicles.MOTORCYCLE)
     Q = np.eye(7)
-    ekf.predict(vehicles.MOTORCYCLE, prm, mask, x, Q, u, 0.01, Q, 0.01)
-    hinf_kf.predict(vehicles.MOTORCYCLE, prm, mask, x, Q, u, 0.01, Q, 0.01)
+    fused_predict(fused.EKF)(vehicles.MOTORCYCLE, prm, mask, x, Q, u, 0.01, Q, 0.01)
+    fused_predict(fused.HINF_KF)(vehicles.MOTORCYCLE, prm, mask, x, Q, u, 0.01, Q, 0.01)
 
     n, m = len(x), len(u)
     i = np.zeros(2, dtype=np.int64)
@@ -215,19 +218,17 @@ def twin(obj: object) -> object | None:
     from unimoto.controllers.compiled.hinf import CompiledHinfController, CompiledLqrController
     from unimoto.controllers.flatness import FlatnessController
     from unimoto.controllers.hinf import HinfController, LqrController
-    from unimoto.estimators.compiled.ekf import CompiledEKF
-    from unimoto.estimators.compiled.hinf_kf import CompiledHInfinityKF
     from unimoto.estimators.ekf import EKF
     from unimoto.estimators.hinf_kf import HInfinityKF
     from unimoto.models.vehicles import encode
 
     kind = type(obj)  # exact classes only: a subclass may change what a step does
+    if kind in (EKF, HInfinityKF):
+        return obj  # the filter runs its kernels already (on its backend)
     table: dict[type, type] = {
         HinfController: CompiledHinfController,
         LqrController: CompiledLqrController,
         FlatnessController: CompiledFlatnessController,
-        EKF: CompiledEKF,
-        HInfinityKF: CompiledHInfinityKF,
     }
     if kind not in table:
         return None
@@ -298,7 +299,7 @@ def _observability_test(
     enc: tuple[int, FloatArray], names: tuple[str, ...], idx: np.ndarray
 ) -> Unobservable:
     """`observability.unobservable_states` of the model linearized at (x, u), compiled."""
-    from unimoto.estimators.compiled.observability import unobservable_at
+    from unimoto.estimators.observability import UNOBSERVABLE_AT
 
     code, prm = enc
     C = np.ascontiguousarray(np.eye(len(names))[idx])
@@ -306,7 +307,7 @@ def _observability_test(
     seen: dict[bytes, tuple[str, ...]] = {}  # the names of each verdict, made once
 
     def test(x: FloatArray, u: FloatArray) -> tuple[str, ...]:
-        flags = unobservable_at(
+        flags = UNOBSERVABLE_AT.run("compiled")(
             code,
             prm,
             np.ascontiguousarray(x, dtype=np.float64),

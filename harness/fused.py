@@ -40,15 +40,15 @@ def eligible(setup: Setup) -> bool:
     controller, and no estimator or a compiled EKF or H-infinity KF with sensors that
     measure distinct states."""
     from unimoto.controllers.compiled.hinf import CompiledHinfController, CompiledLqrController
-    from unimoto.estimators.compiled.ekf import CompiledEKF
-    from unimoto.estimators.compiled.hinf_kf import CompiledHInfinityKF
+    from unimoto.estimators.ekf import EKF
+    from unimoto.estimators.hinf_kf import HInfinityKF
 
     if type(setup.controller) not in (CompiledHinfController, CompiledLqrController):
         return False
     est = setup.estimator
     if est is None:
         return True
-    if type(est) not in (CompiledEKF, CompiledHInfinityKF) or setup.sensors is None:
+    if type(est) not in (EKF, HInfinityKF) or setup.sensors is None:
         return False
     idx = setup.sensors.idx
     return len(set(idx.tolist())) == len(idx)
@@ -57,23 +57,19 @@ def eligible(setup: Setup) -> bool:
 def _filter_of(est: Any) -> tuple[int, Any, Any]:
     """(kind, x, P) of a compiled filter: copies of its belief, updated by the kernel."""
     from unimoto.controllers.compiled import fused
-    from unimoto.estimators.compiled.ekf import CompiledEKF
+    from unimoto.estimators.ekf import EKF
 
     if est is None:
         return fused.NO_FILTER, np.zeros(0), np.zeros((0, 0))
     b = est.belief
-    kind = fused.EKF if isinstance(est, CompiledEKF) else fused.HINF_KF
+    kind = fused.EKF if isinstance(est, EKF) else fused.HINF_KF
     return kind, np.array(b.x, dtype=np.float64), np.array(b.P, dtype=np.float64)
 
 
 def _store_filter(est: Any, x: Any, P: Any) -> None:
     """Hand the kernel's belief back to the filter object (finish() reads it)."""
-    from unimoto.estimators.compiled.ekf import CompiledEKF
-
-    if isinstance(est, CompiledEKF):
-        est._kf.x, est._kf.P = x.copy(), P.copy()
-    else:
-        est._x, est._P = x.copy(), P.copy()
+    est.record.x[:] = x
+    est.record.P[:, :] = P
 
 
 def run_fused(run: _Run, bar: Any = None) -> Failure | None:
@@ -83,7 +79,8 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
     from unimoto.controllers.compiled import fused
     from unimoto.controllers.compiled import riccati as cr
     from unimoto.controllers.compiled.hinf import POLICY
-    from unimoto.estimators.ekf import meas_noise
+    from unimoto.estimators.checks import check_measured_std
+    from unimoto.estimators.propagation import meas_noise, process_noise
     from unimoto.models.errors import EstimatorError
 
     setup, a, n_steps, dt = run.setup, run.arrays, run.n_steps, run.dt
@@ -107,7 +104,8 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
         ch = sensors.state
         noise = run.rng_sensors.standard_normal((n_steps, len(ch.idx)))
         try:
-            R_all = meas_noise(est.meas_std, ch.idx, model.state_names)  # type: ignore[union-attr]
+            check_measured_std(est.meas_std, ch.idx, model.state_names)  # type: ignore[union-attr]
+            R_all = meas_noise(est.meas_std, ch.idx)  # type: ignore[union-attr]
         except EstimatorError:
             raise Refused from None
         s_idx = ch.idx.astype(np.int64)
@@ -116,7 +114,7 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
         W = np.ascontiguousarray(getattr(est, "W", np.eye(n)), dtype=np.float64)
         C_obs = np.ascontiguousarray(run.C_measured)
         rows = (a.x_hat, a.P_hat, a.x_prior, a.P_prior, a.z_meas, a.vel_hat)
-        Q_pred = est._inputs.Q(float(dt))  # type: ignore[union-attr]
+        Q_pred = process_noise(est.process_var, float(dt))  # type: ignore[union-attr]
         max_step = float(est.max_step)  # type: ignore[union-attr]
         odometry = len(sensors.inputs.idx) > 0
     else:
@@ -316,9 +314,16 @@ def _decide(decide: Any, *args: Any) -> int:
         return 1  # controllers/compiled/fused.py's REFUSED
 
 
+_PREDICT: dict[int, Any] = {}
+
+
 def fused_predict(kind: int) -> Any:
     """The compiled predict of the filter kind (ekf or hinf_kf), as the filters call it."""
     from unimoto.controllers.compiled import fused
-    from unimoto.estimators.compiled import ekf, hinf_kf
+    from unimoto.estimators import ekf, hinf_kf
+    from unimoto.models.kernel import Entry
 
-    return ekf.predict if kind == fused.EKF else hinf_kf.predict
+    if kind not in _PREDICT:
+        _PREDICT[kind] = Entry(ekf.predict_belief if kind == fused.EKF else hinf_kf.predict_belief)
+    e = _PREDICT[kind]
+    return lambda *args: e.run("compiled")(*args)

@@ -132,10 +132,34 @@ def positive_definite(M: FloatArray) -> bool:
 
 
 @kernel
-def inv_as_scipy(S: FloatArray) -> FloatArray:
-    """S^-1 as scipy.linalg.inv (1.17) computes it for a square S: the reciprocals when S
-    is diagonal; Cholesky (dpotrf, dpotri on the upper triangle, mirrored) when it is exactly
-    symmetric and positive definite; else LU (getrf, getri). LinAlgError when S is singular."""
+def inv_lu(S: FloatArray) -> tuple[int, FloatArray]:
+    """(info, S^-1) by LU (dgetrf, dgetri) of S (n x n); info != 0 when S is singular."""
+    n = S.shape[0]
+    a = fortran(S)
+    ipiv = np.empty(max(1, n), dtype=np.int32)
+    info = int32(0)
+    nn = int32(n)
+    lapack.dgetrf(nn.ctypes.data, nn.ctypes.data, a.ctypes.data, nn.ctypes.data,
+                  ipiv.ctypes.data, info.ctypes.data)  # fmt: skip
+    alive((nn, info), a, ipiv)
+    if info[0] != 0:
+        return info[0], np.zeros((n, n))
+    lwork = max(1, 64 * n)
+    work = np.empty(lwork)
+    lw = int32(lwork)
+    lapack.dgetri(nn.ctypes.data, a.ctypes.data, nn.ctypes.data, ipiv.ctypes.data,
+                  work.ctypes.data, lw.ctypes.data, info.ctypes.data)  # fmt: skip
+    alive((nn, info, lw), (a, work), ipiv)
+    return info[0], a.T.copy()
+
+
+@kernel
+def inv_as_scipy(S: FloatArray) -> tuple[int, FloatArray]:
+    """(info, S^-1) as scipy.linalg.inv (1.17) computes S^-1 for a square S: the
+    reciprocals when S is diagonal; Cholesky (dpotrf, dpotri on the upper triangle,
+    mirrored) when it is exactly symmetric and positive definite; else LU (dgetrf, dgetri).
+    info != 0 where scipy raises LinAlgError (S singular); every routine is called by
+    address (models/lapack.py), so both backends give the same bits."""
     n = S.shape[0]
     diagonal = True
     for i in range(n):
@@ -146,16 +170,16 @@ def inv_as_scipy(S: FloatArray) -> FloatArray:
         out = np.zeros((n, n))
         for i in range(n):
             if S[i, i] == 0.0:
-                raise np.linalg.LinAlgError("singular matrix")
+                return i + 1, out
             out[i, i] = 1.0 / S[i, i]
-        return out
+        return 0, out
     symmetric = True
     for i in range(n):
         for j in range(i):
             if S[i, j] != S[j, i]:
                 symmetric = False
     if not symmetric:
-        return np.ascontiguousarray(np.linalg.inv(S))  # LU: getrf + getri
+        return inv_lu(S)
     a = fortran(S)
     info = int32(0)
     nn = int32(n)
@@ -164,18 +188,18 @@ def inv_as_scipy(S: FloatArray) -> FloatArray:
                   info.ctypes.data)  # fmt: skip
     alive((nn, info), a, uplo)
     if info[0] != 0:
-        return np.ascontiguousarray(np.linalg.inv(S))
+        return inv_lu(S)
     lapack.dpotri(uplo.ctypes.data, nn.ctypes.data, a.ctypes.data, nn.ctypes.data,
                   info.ctypes.data)  # fmt: skip
     alive((nn, info), a, uplo)
-    if info[0] != 0:
-        raise np.linalg.LinAlgError("singular matrix")
     out = np.empty((n, n))
+    if info[0] != 0:
+        return info[0], out
     for j in range(n):
         for i in range(j + 1):
             out[i, j] = a[j, i]  # column-major (i, j), i <= j: the upper triangle
             out[j, i] = a[j, i]
-    return out
+    return 0, out
 
 
 @kernel

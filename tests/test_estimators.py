@@ -18,6 +18,7 @@ from functools import cache
 import numpy as np
 import pytest
 
+from tests.filterpy_oracle import FilterpyEKF
 from unimoto.estimators.base import Estimator
 from unimoto.estimators.dkf import (
     DerivativeFreeKF,
@@ -26,12 +27,13 @@ from unimoto.estimators.dkf import (
     fuse_heading,
     velocity_heading,
 )
-from unimoto.estimators.ekf import EKF, ekf_predict, ekf_update, process_noise
+from unimoto.estimators.ekf import EKF
 from unimoto.estimators.hinf_kf import HInfinityKF
 from unimoto.estimators.ukf import UKF, angle_aware_mean
 from unimoto.harness.plants.model import ModelPlant
 from unimoto.models.base import FloatArray, Model, wrap_angle
 from unimoto.models.errors import EstimatorError
+from unimoto.models.motorcycle import motorcycle_model
 from unimoto.models.unicycle import unicycle_model
 
 DT = 0.01  # filter / sensor period [s]
@@ -130,8 +132,9 @@ def test_same_seed_same_estimates(name: str) -> None:
     assert not np.array_equal(other.z, circle_log().z[: len(other.z)])
 
 
-def test_ekf_equals_filterpy_functional_twin_across_the_wrap() -> None:
-    """The EKF object (filterpy's ExtendedKalmanFilter) vs filterpy's functional predict/update.
+@pytest.mark.parametrize("backend", ["compiled", "interpreted"])
+def test_ekf_equals_filterpy_across_the_wrap(backend: str) -> None:
+    """The EKF's kernels vs filterpy's ExtendedKalmanFilter (the oracle), to 1e-12.
 
     Heading measured too, starting near +pi and turning left, so heading and innovation wrap.
     """
@@ -139,22 +142,23 @@ def test_ekf_equals_filterpy_functional_twin_across_the_wrap() -> None:
     log = simulate(lambda t: np.array([1.0, 0.5]), x0=x0, seed=3, duration=3.0)
     rng = np.random.default_rng(4)
     th_meas = wrap_angle(log.x[:, 2] + 0.05 * rng.standard_normal(len(log.z)))
-    ekf = EKF(model=UNI, meas_std=MEAS_STD, process_var=[0.1, 0.1, 0.05])
+    q = np.array([0.1, 0.1, 0.05])
+    ekf = EKF(model=UNI, meas_std=MEAS_STD, process_var=q, backend=backend)  # type: ignore[arg-type]
+    oracle = FilterpyEKF(UNI, MEAS_STD, q)
     P0 = np.diag([0.01, 0.01, 0.04])
-    x, P = ekf.reset(x0, P0).x, P0
-    mask = np.array([False, False, True])
-    Q = process_noise([0.1, 0.1, 0.05], 3, DT)
+    ekf.reset(x0, P0)
+    oracle.reset(x0, P0)
     wrapped = 0
     for k in range(len(log.z)):
         z = np.array([*log.z[k], th_meas[k]])
         idx = np.array([0, 1, 2]) if k % 3 else np.array([2, 0])  # channels vary by step
         b = ekf.update(z[idx], idx)
-        x, P = ekf_update(x, P, z[idx], idx, np.diag(MEAS_STD[idx] ** 2), mask)
-        assert np.max(np.abs(b.x - x)) < 1e-12 and np.max(np.abs(b.P - P)) < 1e-12
+        oracle.update(z[idx], idx)
+        assert np.max(np.abs(b.x - oracle.x)) < 1e-12 and np.max(np.abs(b.P - oracle.P)) < 1e-12
         wrapped += int(abs(b.x[2]) > 3.0 and np.sign(b.x[2]) != np.sign(x0[2]))
         b = ekf.predict(log.u[k], DT)
-        x, P = ekf_predict(UNI, x, P, log.u[k], DT, Q)
-        assert np.max(np.abs(b.x - x)) < 1e-12 and np.max(np.abs(b.P - P)) < 1e-12
+        oracle.predict(log.u[k], DT)
+        assert np.max(np.abs(b.x - oracle.x)) < 1e-12 and np.max(np.abs(b.P - oracle.P)) < 1e-12
     assert wrapped > 0  # the heading did cross +-pi
     assert abs(wrap_angle(b.x[2] - log.x[-1, 2])) < 0.1
 
@@ -271,8 +275,9 @@ def test_angle_aware_mean_across_pi() -> None:
 
 
 # ---------------------------------------------------------------- a 7-state motorcycle-like model
-# the corrected roll equation (docs/mathematics.md), written here so that the generic filters
-# are tested on n = 7 independently of models/motorcycle.py. Jacobians by central differences.
+# the corrected roll equation (docs/mathematics.md), written here so that the truth the generic
+# filters are tested against on n = 7 is independent of models/motorcycle.py (whose kernels the
+# filters run). Jacobians by central differences.
 
 _P, _B, _H, _G = 1.4, 0.6, 0.55, 9.81
 
@@ -331,16 +336,37 @@ def moto_log() -> tuple[FloatArray, FloatArray, FloatArray]:
     return np.array(xs), np.array(us), np.array(zs)
 
 
+# The filters run on the kernels of a built-in model: the motorcycle's, with the parameters
+# of _moto_f, which it must equal (the log's truth stays the independent _moto_f).
+MOTO_KERNELS = motorcycle_model()
+
+
+def test_the_built_in_motorcycle_is_moto_f() -> None:
+    xs, us, _ = moto_log()
+    for x, u in zip(xs[::10], us[::10], strict=True):
+        want = _moto_f(x, u)
+        assert np.max(np.abs(MOTO_KERNELS.f(x, u) - want)) < 1e-12 * max(1.0, np.max(np.abs(want)))
+        A_fd = _fd_jacobians(x, u)[0]
+        assert np.max(np.abs(MOTO_KERNELS.jacobians(x, u)[0] - A_fd)) < 1e-6
+
+
+def test_a_model_without_kernels_is_refused() -> None:
+    for make in (EKF, HInfinityKF, UKF):
+        with pytest.raises(EstimatorError, match="motorcycle_like"):
+            make(model=MOTO, meas_std=np.full(7, 0.1))
+
+
 @pytest.mark.parametrize("kind", ["ekf", "hinf", "ukf"])
 def test_generic_filters_on_seven_states(kind: str) -> None:
     xs, us, zs = moto_log()
     assert np.max(np.abs(xs[:, 3])) < 0.1  # the simulated vehicle stayed up
     std = np.array([0.05, 0.05, 0.05, 0.05, 0.01, 0.1, 0.05])
     q = np.array([1e-4, 1e-4, 1e-4, 1e-4, 1e-3, 1e-4, 1e-4])
+    model = MOTO_KERNELS
     est: Estimator = {
-        "ekf": lambda: EKF(model=MOTO, meas_std=std, process_var=q),
-        "hinf": lambda: HInfinityKF(model=MOTO, meas_std=std, process_var=q, theta=1e-3),
-        "ukf": lambda: UKF(model=MOTO, meas_std=std, process_var=q),
+        "ekf": lambda: EKF(model=model, meas_std=std, process_var=q),
+        "hinf": lambda: HInfinityKF(model=model, meas_std=std, process_var=q, theta=1e-3),
+        "ukf": lambda: UKF(model=model, meas_std=std, process_var=q),
     }[kind]()
     x0 = xs[0] + np.array([0.0, 0.0, 0.0, -0.05, 0.0, 0.2, 0.0])  # roll and speed wrong
     est.reset(x0, np.diag([0.01, 0.01, 0.01, 0.01, 0.01, 0.1, 0.01]))
@@ -364,7 +390,7 @@ def test_roll_is_lost_without_a_gyro() -> None:
     xs, us, zs = moto_log()
     std = np.array([0.05, 0.05, 0.05, 0.05, 0.01, 0.1, 0.05])
     q = np.array([1e-4, 1e-4, 1e-4, 1e-4, 1e-3, 1e-4, 1e-4])
-    ekf = EKF(model=MOTO, meas_std=std, process_var=q)
+    ekf = EKF(model=MOTO_KERNELS, meas_std=std, process_var=q)
     ekf.reset(xs[0] + np.array([0, 0, 0, -0.05, 0, 0.2, 0]), np.diag([0.01] * 5 + [0.1, 0.01]))
     for k in range(len(zs)):
         b = ekf.update(zs[k][:2], XY)

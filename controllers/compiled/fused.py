@@ -20,8 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from unimoto.controllers.compiled import hinf
-from unimoto.estimators.compiled import ekf, hinf_kf
-from unimoto.estimators.compiled.observability import unobservable_at
+from unimoto.estimators import ekf, hinf_kf
+from unimoto.estimators.observability import unobservable_at
 from unimoto.models.base import FloatArray
 from unimoto.models import vehicles
 from unimoto.models.compiled.jit import njit
@@ -136,10 +136,12 @@ def decide(
                 for b in range(len(i)):
                     R[a, b] = R_all[rows[a], rows[b]]
             if filt == EKF:
-                xn, Pn = ekf.update(angles, fx, fP, z, i, R)
+                st, xn, Pn = ekf.update_belief(angles, fx, fP, z, i, R)
+                if st != ekf.OK:
+                    return REFUSED
             else:
-                ok, xn, Pn = hinf_kf.update(angles, fx, fP, z, i, R, theta, W)
-                if not ok:
+                st, _, xn, Pn = hinf_kf.update_belief(angles, fx, fP, z, i, R, theta, W)
+                if st != hinf_kf.OK:
                     return REFUSED
             fx[:] = xn
             fP[:, :] = Pn

@@ -16,7 +16,7 @@ import numpy as np
 from numba import types
 
 from unimoto.controllers.compiled import fused
-from unimoto.estimators.compiled import ekf, hinf_kf
+from unimoto.estimators import ekf, hinf_kf
 from unimoto.models.base import FloatArray
 from unimoto.models.compiled.jit import njit
 
@@ -95,10 +95,10 @@ def predict(pred: Any, filt: Any, ctl: Any, u: FloatArray) -> None:
     fx, fP = filt[1], filt[2]
     code, prm, angles = ctl[0], ctl[1], ctl[2]
     if p_kind == fused.EKF:
-        xn, Pn = ekf.predict(code, prm, angles, fx, fP, u, dt, Q_pred, max_step)
+        xn, Pn = ekf.predict_belief(code, prm, angles, fx, fP, u, dt, Q_pred, max_step)
         fx[:] = xn
         fP[:, :] = Pn
     elif p_kind == fused.HINF_KF:
-        xn, Pn = hinf_kf.predict(code, prm, angles, fx, fP, u, dt, Q_pred, max_step)
+        xn, Pn = hinf_kf.predict_belief(code, prm, angles, fx, fP, u, dt, Q_pred, max_step)
         fx[:] = xn
         fP[:, :] = Pn

@@ -1,1 +1,0 @@
-"""Compiled (numba) twins of the estimators; the pure-Python ones stay the reference."""
