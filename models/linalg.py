@@ -34,8 +34,12 @@ def int32(v: int) -> np.ndarray:
 
 @kernel
 def fortran(M: FloatArray) -> FloatArray:
-    """A C-ordered buffer holding M in column-major order (its transpose, copied)."""
-    return np.ascontiguousarray(M.T)
+    """A C-ordered buffer holding M in column-major order (its transpose), always a copy:
+    LAPACK overwrites it (np.ascontiguousarray returns M.T itself where that is already
+    C-ordered, a 1 x k or k x 1 M, and LAPACK would overwrite the caller's array)."""
+    out = np.empty((M.shape[1], M.shape[0]))
+    out[:, :] = M.T
+    return out
 
 
 @kernel
