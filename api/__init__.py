@@ -57,6 +57,7 @@ def run(
     controller: object | None = None,
     estimator: object | None = None,
     progress: bool = False,
+    backend: str = "auto",
 ) -> Outcome:
     """Build and simulate one scenario; return its Outcome (metrics, arrays, file paths).
 
@@ -71,6 +72,9 @@ def run(
       unimoto.harness.plugins (a controller: reset(u0) and __call__(t, belief, ref) -> u).
       The metrics record it as {"object": "module.Type"} under "plugins".
     progress: show a progress bar on stderr.
+    backend: "compiled", "interpreted" (the same kernels run as written: the same figures,
+      no compile) or "auto" (compiled when the disk cache holds this run's compiled step,
+      else interpreted while a background process compiles it).
 
     A run that fails (the vehicle falls, a plugin raises, ...) returns normally: its
     `status` says what happened. Bad input raises ScenarioError before anything runs.
@@ -80,6 +84,10 @@ def run(
     from unimoto.harness.run import run as _run
     from unimoto.harness.scenario import Scenario, apply_overrides, validate
 
+    if backend not in ("auto", "compiled", "interpreted"):
+        from unimoto.models.errors import ScenarioError
+
+        raise ScenarioError(f"backend: must be auto, compiled or interpreted, got {backend!r}")
     extra = _overrides(overrides)
     if isinstance(scenario, Scenario):
         scn, source = scenario, scenario.name or "scenario"
@@ -96,6 +104,7 @@ def run(
         progress=progress,
         controller=controller,
         estimator=estimator,
+        backend=backend,  # type: ignore[arg-type]
     )
 
 

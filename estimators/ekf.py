@@ -268,3 +268,7 @@ class EKF:
     @property
     def belief(self) -> Belief:
         return Belief(self.record.x.copy(), self.record.P.copy())
+
+    def error(self, status: int, idx: np.ndarray) -> Exception:
+        """The exception of a kernel's refusal `status` at an update of the states idx."""
+        return ERRORS[status](self, np.asarray(idx, dtype=np.int64))

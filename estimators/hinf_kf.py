@@ -440,10 +440,14 @@ class HInfinityKF:
         """(n x n) weight of the estimation error."""
         return self.record.W
 
-    def _raise(self, status: int, idx: np.ndarray) -> None:
+    def error(self, status: int, idx: np.ndarray) -> Exception:
+        """The exception of a kernel's refusal `status` at an update of the states idx."""
         rec = self.record
         smallest = float(rec.smallest[0])
-        raise ERRORS[status](rec.theta, smallest, rec.meas_std, idx, self.model.state_names)
+        return ERRORS[status](rec.theta, smallest, rec.meas_std, idx, self.model.state_names)
+
+    def _raise(self, status: int, idx: np.ndarray) -> None:
+        raise self.error(status, idx)
 
     def reset(self, x0: FloatArray, P0: FloatArray) -> Belief:
         """Start from x0 (n,), P0 (n x n); refuse a theta that fails already at P0.

@@ -95,7 +95,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     out_dir = _out_dir(args)
     stop = run_mod.install_signal_handlers()
     out = run_mod.run(
-        scenario=scn, out_dir=out_dir, stop=stop, progress=not _quiet(), source=args.scenario
+        scenario=scn,
+        out_dir=out_dir,
+        stop=stop,
+        progress=not _quiet(),
+        source=args.scenario,
+        backend=args.backend,
     )
     print_run_table(out.metrics)
     return run_mod.exit_code(out.metrics["status"], stop)
@@ -234,6 +239,17 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 _SET_HELP = "override a dotted scenario key with a YAML value, e.g. controller.rho=20"
+_BACKEND_HELP = (
+    "how the kernels run: compiled, interpreted (the same code and figures, no compile), or "
+    "auto (default: compiled when the disk cache has this run's step, else interpreted "
+    "while a background process compiles it)"
+)
+
+
+def _backend_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--backend", choices=("auto", "compiled", "interpreted"), default="auto", help=_BACKEND_HELP
+    )
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -246,6 +262,7 @@ def make_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--out", default="runs", help="output directory (default runs/)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=_SET_HELP)
+    _backend_option(r)
     r.set_defaults(func=cmd_run)
 
     s = sub.add_parser("suite", help="run scenarios and compare RMSE with the baseline")

@@ -36,7 +36,7 @@ from unimoto.harness.references.table import TabulatedReference
 from unimoto.harness.scenario import Scenario
 from unimoto.models.belief import Belief
 from unimoto.models.errors import EstimatorError, RiccatiInfeasible
-from unimoto.models.kernel import DEFAULT_BACKEND, Backend, entry
+from unimoto.models.kernel import DEFAULT_BACKEND, Backend, BackendChoice, entry
 
 # Position error [m] beyond which a run is called diverged.
 DIVERGED_POSITION_M = 100.0
@@ -229,7 +229,7 @@ class _Loop:
             b = setup.estimator.reset(x_ref0, P0)
             belief = b if isinstance(b, Belief) else None
         self.run.u_prev[:] = u0
-        self.filt = records.filter_record(setup.estimator, belief, model.n, self.dt)
+        self.filt = records.filter_record(setup.estimator)
         self.ctrl = records.controller_record(setup.controller, model)
 
     def finish(self) -> RunArrays:
@@ -240,7 +240,7 @@ class _Loop:
             a.u[count - 1] = a.u[count - 2] if count > 1 else a.u_ref[count - 1]
         if est is not None and count and a.x_hat is not None and a.vel_hat is not None:
             try:
-                b = records.belief_of(self.filt) or est.belief
+                b = est.belief
             except PluginError:  # the run has ended with it already: keep what was recorded
                 b = Belief(a.x_hat[count - 1], np.zeros((model.n, model.n)))
             if not np.all(np.isfinite(a.x_hat[count - 1])):
@@ -281,8 +281,14 @@ class _Loop:
         if code == codes.CONTROLLER:
             return failure_of(records.controller_error(self.setup.controller, f1, f2), t)
         if code == codes.FILTER:
-            return failure_of(records.filter_error(self.setup.estimator, f1), t)
+            idx = self.sensors.idx
+            return failure_of(records.filter_error(self.setup.estimator, f1, idx), t)
         raise ValueError(f"unknown stage code {code}")
+
+    def step_args(self, k: int = 0) -> tuple[Any, ...]:
+        """The arguments of `control_step` at step k (the last sample's)."""
+        p = self.setup.plant.record  # type: ignore[attr-defined]
+        return (k, True, self.contacts(), p, self.sensors, self.filt, self.ctrl, self.log, self.run)
 
     def fused_steps(self, bar: Any) -> Failure | None:
         """Every step one call of `control_step`."""
@@ -333,7 +339,7 @@ class _Loop:
                 code, f1, f2 = stage.estimate(k, f, s, log, run_)
                 if code != codes.GO:
                     return self.failure_of_step(k, code, f1, f2)
-                belief = Belief(f.x.copy(), f.P.copy())
+                belief = est.belief
             else:
                 belief = Belief.exact(a.x[k].copy(), velocity=a.vel[k].copy())
             c1 = time.perf_counter()
@@ -457,19 +463,36 @@ def simulate(
     scn: Scenario,
     setup: Setup,
     *,
-    backend: Backend = DEFAULT_BACKEND,
+    backend: BackendChoice = DEFAULT_BACKEND,
     stop: StopFlag | None = None,
     progress: bool = False,
+    on_cold: Callable[[Scenario], None] | None = None,
 ) -> LoopResult:
-    """Run the loop of one built scenario to its duration or its first failure, on
-    `backend` ("compiled" or "interpreted": the same kernels, models/kernel.py)."""
+    """Run the loop of one built scenario to its duration or its first failure.
+
+    backend: "compiled" or "interpreted" (the same kernels, models/kernel.py); "auto":
+    compiled when the compiled step of this run's records is in the disk cache, else
+    interpreted (the same figures), calling on_cold(scn) (which may start filling the cache
+    in another process). A run with a plugin between the stages takes the interpreted
+    backend under "auto".
+    """
     wall0 = time.perf_counter()
-    loop = _Loop(scn, setup, backend, stop)
     fused = records.all_built_in(setup)
-    bar = _progress_bar(loop.n_steps, scn.name or "run") if progress else None
+    chosen: Backend = "interpreted" if backend == "auto" else backend
+    loop = _Loop(scn, setup, chosen, stop)
+    bar = None
     failure: Failure | None = None
     try:
         loop.start()  # a plugin's reset may raise: a failure at t = 0
+        if backend == "auto" and fused:
+            if STEP.load(*loop.step_args()):
+                loop.backend = "compiled"
+            elif on_cold is not None:
+                on_cold(scn)
+        elif loop.backend == "compiled" and fused:
+            STEP.compile(*loop.step_args())  # before the progress bar and the loop's clock
+        wall0 = time.perf_counter()
+        bar = _progress_bar(loop.n_steps, scn.name or "run") if progress else None
         if setup.estimator is not None and loop.filt is None:
             b = setup.estimator.belief
             loop._reset_belief = b if isinstance(b, Belief) else None
@@ -499,7 +522,7 @@ def simulate(
             "observability_s": float(spent[stages.OBSERVABILITY_S]),
             "controller_s": float(spent[stages.CONTROLLER_S]),
         },
-        backend=backend,
+        backend=loop.backend,
         fused=fused,
     )
 

@@ -38,11 +38,12 @@ from unimoto.harness.output.atomic import (
     write_text_atomic,
 )
 from unimoto.harness.output.provenance import fingerprint
+from unimoto.harness.pipeline import warm
 from unimoto.harness.plants.cache import PlantCache
 from unimoto.harness.scenario import Scenario, to_yaml
 from unimoto.models.base import FloatArray
 from unimoto.models.errors import EstimatorError, ScenarioError
-from unimoto.models.kernel import DEFAULT_BACKEND, Backend
+from unimoto.models.kernel import BackendChoice
 
 
 @dataclass(frozen=True)
@@ -117,7 +118,7 @@ def run(
     plants: PlantCache | None = None,
     controller: object | None = None,
     estimator: object | None = None,
-    backend: Backend = DEFAULT_BACKEND,
+    backend: BackendChoice = "auto",
 ) -> Outcome:
     """Build, simulate and write the outputs of one scenario (out_dir None: write nothing).
 
@@ -128,8 +129,9 @@ def run(
     controller / estimator: an object to use in place of the scenario's (a plugin passed
     from Python, unimoto.harness.plugins' protocols); the scenario still fixes the rest
     (for an estimator object, the sensors of `estimator.measure`, which must not be
-    kind none). backend: "compiled" or "interpreted" (models/kernel.py: the same kernels,
-    the same figures).
+    kind none). backend: "compiled", "interpreted" (models/kernel.py: the same kernels,
+    the same figures) or "auto" (compiled when the disk cache holds this run's compiled
+    step, else interpreted while a process of its own compiles it: harness/pipeline/warm.py).
     """
     name = scenario.name or "run"
     where = source or name
@@ -151,7 +153,9 @@ def run(
             remove_stale_parts(p)  # left by a run of this name that was killed
     old_err = np.seterr(all="ignore")
     try:
-        loop = simulate(scenario, setup, backend=backend, stop=stop, progress=progress)
+        loop = simulate(
+            scenario, setup, backend=backend, stop=stop, progress=progress, on_cold=warm.start
+        )
     finally:
         np.seterr(**old_err)
     ctrl = setup.controller

@@ -32,6 +32,10 @@ from typing import Any, Literal, TypeVar
 Backend = Literal["compiled", "interpreted"]
 BACKENDS: tuple[Backend, ...] = ("compiled", "interpreted")
 DEFAULT_BACKEND: Backend = "compiled"
+# What a run may ask for: a backend, or "auto": compiled when the disk cache holds the
+# compiled step, else interpreted for this run while another process fills the cache.
+BackendChoice = Literal["auto", "compiled", "interpreted"]
+BACKEND_CHOICES: tuple[BackendChoice, ...] = ("auto", "compiled", "interpreted")
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -116,25 +120,54 @@ class Entry:
         self._jit: Any = None
         self._ready = False
 
+    def _dispatcher(self) -> Any:
+        if self._jit is None:
+            self._jit = numba.njit(cache=True, fastmath=False, error_model="numpy")(self.fn)
+        return self._jit
+
     def run(self, backend: Backend) -> Callable[..., Any]:
         """The function that runs this entry on `backend`."""
         if backend == "interpreted":
             return self.fn
-        if self._jit is None:
-            self._jit = numba.njit(cache=True, fastmath=False, error_model="numpy")(self.fn)
+        jit = self._dispatcher()
         if not self._ready:
             return self._first_call
-        return self._jit  # type: ignore[no-any-return]
+        return jit  # type: ignore[no-any-return]
 
-    def _first_call(self, *args: Any) -> Any:
-        """The compiled entry's first call: compile (or load) it, with a progress line
-        (later calls through this wrapper go straight to the compiled code)."""
-        if self._ready:
-            return self._jit(*args)
-        with _Progress(self.name):
-            out = self._jit(*args)
+    def signature(self, *args: Any) -> tuple[Any, ...]:
+        """The numba types of a call with these arguments."""
+        jit = self._dispatcher()
+        return tuple(jit.typeof_pyval(a) for a in args)
+
+    def load(self, *args: Any) -> bool:
+        """Whether the compiled entry for these arguments is ready in this process, loading
+        it from the disk cache where it is there; compiles nothing."""
+        jit = self._dispatcher()
+        sig = self.signature(*args)
+        if sig in jit.overloads:
+            return True
+        try:
+            cres = jit._cache.load_overload(sig, jit.targetctx)
+        except Exception:  # noqa: BLE001  (an unreadable cache file: not there)
+            return False
+        if cres is None:
+            return False
+        jit.targetctx.insert_user_function(cres.entry_point, cres.fndesc, [cres.library])
+        jit.add_overload(cres)
+        return True
+
+    def compile(self, *args: Any) -> None:
+        """Load (from the disk cache) or compile the entry for these arguments without
+        calling it, with a progress line on stderr when that takes over a second."""
+        jit = self._dispatcher()
+        sig = self.signature(*args)
+        if sig not in jit.overloads:
+            with _Progress(self.name, cached=True):
+                found = self.load(*args)
+            if not found:
+                with _Progress(self.name):
+                    jit.compile(sig)
         self._ready = True
-        return out
 
     @property
     def compiled_signatures(self) -> int:
@@ -158,8 +191,9 @@ class _Progress:
 
     DELAY_S = 1.0
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, cached: bool = False) -> None:
         self.name = name
+        self.verb = "loading" if cached else "compiling"
         self._done = threading.Event()
         self._shown = False
         self._t0 = 0.0
@@ -175,15 +209,16 @@ class _Progress:
         while not self._done.wait(self.DELAY_S if not self._shown else 1.0):
             s = time.perf_counter() - self._t0
             if not self._shown:
+                once = "from" if self.verb == "loading" else "once; cached in"
                 print(
-                    f"unimoto: compiling {self.name} (once; cached in {cache_dir()})",
+                    f"unimoto: {self.verb} {self.name} ({once} {cache_dir()})",
                     file=sys.stderr,
                     flush=True,
                     end="" if tty else "\n",
                 )
                 self._shown = True
             elif tty:
-                print(f"\runimoto: compiling {self.name}: {s:.0f} s", end="", file=sys.stderr)
+                print(f"\runimoto: {self.verb} {self.name}: {s:.0f} s", end="", file=sys.stderr)
 
     def __exit__(self, *exc: object) -> None:
         self._done.set()
@@ -191,7 +226,8 @@ class _Progress:
         if self._shown:
             s = time.perf_counter() - self._t0
             lead = "\r" if sys.stderr.isatty() else ""
-            print(f"{lead}unimoto: compiled {self.name} in {s:.1f} s", file=sys.stderr, flush=True)
+            done = "loaded" if self.verb == "loading" else "compiled"
+            print(f"{lead}unimoto: {done} {self.name} in {s:.1f} s", file=sys.stderr, flush=True)
 
 
 def generic(name: str, nargs: int) -> Any:

@@ -4,9 +4,10 @@ Each built-in component keeps its parameters and state in a record (a NamedTuple
 stages call its kernels through these generic functions (models/kernel.py `generic`), by the
 record's type:
 
-  filter_update(f, z (k,), idx (k,) int64) -> (code, figure)   the measurement update
-  filter_predict(f, u (m,), dt) -> (code, figure)              the time update
-  filter_velocity(f, out (2,)) -> bool                         a velocity of the belief
+  filter_update(f, z (k,), idx (k,) int64) -> status     the measurement update (0: ok)
+  filter_predict(f, u (m,), dt) -> status                 the time update
+  filter_belief(f) -> (x (n,), P (n x n))                 the belief on the paper's state
+  filter_velocity(f, out (2,)) -> bool                    a velocity of the belief, if any
   control(c, k, x (n,), vel (2,), have_vel, log) -> (code, figure, figure2)
       the input u into log.u[k] and the step's diagnostics into log's rows
 
@@ -20,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 
 from unimoto.controllers.compiled import flatness, hinf
-from unimoto.estimators.compiled import ekf, hinf_kf
+from unimoto.estimators import ekf, hinf_kf
 from unimoto.harness.pipeline import codes
 from unimoto.harness.pipeline.log import Log
 from unimoto.models.base import FloatArray
@@ -28,6 +29,7 @@ from unimoto.models.kernel import generic, kernel
 
 filter_update = generic("filter_update", 3)
 filter_predict = generic("filter_predict", 3)
+filter_belief = generic("filter_belief", 1)
 filter_velocity = generic("filter_velocity", 2)
 control = generic("control", 6)
 
@@ -42,54 +44,29 @@ class NoFilter(NamedTuple):
     P: FloatArray
 
 
-class EkfRecord(NamedTuple):
-    """The EKF (estimators/ekf.py): the model's code, parameters and angle flags, the belief
-    x (n,), P (n x n) (in place), meas_std (n,), the process noise Q of one control period,
-    the largest RK4 step [s]."""
+class BeliefRecord(NamedTuple):
+    """A plugin estimator's belief as the control stage reads a filter's: x, P, its
+    velocity (2,) and whether it has one (1,)."""
 
-    code: int
-    prm: FloatArray
-    mask: np.ndarray
     x: FloatArray
     P: FloatArray
-    meas_std: FloatArray
-    Q: FloatArray
-    max_step: float
-
-
-class HinfKfRecord(NamedTuple):
-    """The H-infinity Kalman filter (estimators/hinf_kf.py): the EKF's fields and theta, W."""
-
-    code: int
-    prm: FloatArray
-    mask: np.ndarray
-    x: FloatArray
-    P: FloatArray
-    meas_std: FloatArray
-    Q: FloatArray
-    max_step: float
-    theta: float
-    W: FloatArray
-
-
-@kernel
-def _noise(meas_std: FloatArray, idx: np.ndarray) -> FloatArray:
-    """R = diag(meas_std[idx]^2)."""
-    R = np.zeros((len(idx), len(idx)))
-    for a in range(len(idx)):
-        s = meas_std[idx[a]]
-        R[a, a] = s * s
-    return R
+    vel: FloatArray
+    have_vel: np.ndarray
 
 
 @filter_update.register(NoFilter)
-def _none_update(f: NoFilter, z: FloatArray, idx: np.ndarray) -> tuple[int, float]:
-    return codes.GO, 0.0
+def _none_update(f: NoFilter, z: FloatArray, idx: np.ndarray) -> int:
+    return 0
 
 
 @filter_predict.register(NoFilter)
-def _none_predict(f: NoFilter, u: FloatArray, dt: float) -> tuple[int, float]:
-    return codes.GO, 0.0
+def _none_predict(f: NoFilter, u: FloatArray, dt: float) -> int:
+    return 0
+
+
+@filter_belief.register(NoFilter)
+def _none_belief(f: NoFilter) -> tuple[FloatArray, FloatArray]:
+    return f.x, f.P
 
 
 @filter_velocity.register(NoFilter)
@@ -97,50 +74,36 @@ def _none_velocity(f: NoFilter, out: FloatArray) -> bool:
     return False
 
 
-@filter_update.register(EkfRecord)
-def _ekf_update(f: EkfRecord, z: FloatArray, idx: np.ndarray) -> tuple[int, float]:
-    if len(idx):
-        x, P = ekf.update(f.mask, f.x, f.P, z, idx, _noise(f.meas_std, idx))
-        f.x[:] = x
-        f.P[:, :] = P
-    return codes.GO, 0.0
+@filter_belief.register(BeliefRecord)
+def _plugin_belief(f: BeliefRecord) -> tuple[FloatArray, FloatArray]:
+    return f.x, f.P
 
 
-@filter_predict.register(EkfRecord)
-def _ekf_predict(f: EkfRecord, u: FloatArray, dt: float) -> tuple[int, float]:
-    x, P = ekf.predict(f.code, f.prm, f.mask, f.x, f.P, u, dt, f.Q, f.max_step)
-    f.x[:] = x
-    f.P[:, :] = P
-    return codes.GO, 0.0
+@filter_velocity.register(BeliefRecord)
+def _plugin_velocity(f: BeliefRecord, out: FloatArray) -> bool:
+    if f.have_vel[0]:
+        out[0], out[1] = f.vel[0], f.vel[1]
+    return bool(f.have_vel[0])
 
 
-@filter_velocity.register(EkfRecord)
-def _ekf_velocity(f: EkfRecord, out: FloatArray) -> bool:
-    return False
+def _paper_state_filter(record: type, module: object) -> None:
+    """Register a filter on the paper's state (its record holds x, P; no velocity) whose
+    module has the kernels update(rec, z, idx) -> status and predict(rec, u, dt) -> status."""
+    filter_update.register(record)(module.update)  # type: ignore[attr-defined]
+    filter_predict.register(record)(module.predict)  # type: ignore[attr-defined]
+
+    def belief(f: object) -> tuple[FloatArray, FloatArray]:
+        return f.x, f.P  # type: ignore[attr-defined]
+
+    def velocity(f: object, out: FloatArray) -> bool:
+        return False
+
+    filter_belief.register(record)(belief)
+    filter_velocity.register(record)(velocity)
 
 
-@filter_update.register(HinfKfRecord)
-def _hkf_update(f: HinfKfRecord, z: FloatArray, idx: np.ndarray) -> tuple[int, float]:
-    if len(idx):
-        ok, x, P = hinf_kf.update(f.mask, f.x, f.P, z, idx, _noise(f.meas_std, idx), f.theta, f.W)
-        if not ok:
-            return codes.FILTER, 0.0
-        f.x[:] = x
-        f.P[:, :] = P
-    return codes.GO, 0.0
-
-
-@filter_predict.register(HinfKfRecord)
-def _hkf_predict(f: HinfKfRecord, u: FloatArray, dt: float) -> tuple[int, float]:
-    x, P = hinf_kf.predict(f.code, f.prm, f.mask, f.x, f.P, u, dt, f.Q, f.max_step)
-    f.x[:] = x
-    f.P[:, :] = P
-    return codes.GO, 0.0
-
-
-@filter_velocity.register(HinfKfRecord)
-def _hkf_velocity(f: HinfKfRecord, out: FloatArray) -> bool:
-    return False
+_paper_state_filter(ekf.EkfRecord, ekf)
+_paper_state_filter(hinf_kf.HinfKfRecord, hinf_kf)
 
 
 # ------------------------------------------------------------------ controllers
@@ -183,23 +146,6 @@ class FeedforwardRecord(NamedTuple):
     """controller.kind none: no feedback; the input is the reference's feedforward u*."""
 
     unused: int
-
-
-class BeliefRecord(NamedTuple):
-    """A plugin estimator's belief as the control stage reads a filter's: x, P, its
-    velocity (2,) and whether it has one (1,)."""
-
-    x: FloatArray
-    P: FloatArray
-    vel: FloatArray
-    have_vel: np.ndarray
-
-
-@filter_velocity.register(BeliefRecord)
-def _belief_velocity(f: BeliefRecord, out: FloatArray) -> bool:
-    if f.have_vel[0]:
-        out[0], out[1] = f.vel[0], f.vel[1]
-    return bool(f.have_vel[0])
 
 
 @control.register(FeedforwardRecord)

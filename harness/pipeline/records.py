@@ -16,7 +16,7 @@ import numpy as np
 
 from unimoto.controllers.flatness import FlatnessController
 from unimoto.controllers.hinf import HinfController, LqrController
-from unimoto.estimators.ekf import EKF, process_noise
+from unimoto.estimators.ekf import EKF
 from unimoto.estimators.hinf_kf import HInfinityKF
 from unimoto.harness.build import FeedforwardOnly, Setup
 from unimoto.harness.output.arrays import RunArrays
@@ -86,33 +86,18 @@ def sensors_record(
     )
 
 
-def filter_record(est: object, belief: Belief | None, n: int, dt: float) -> Any:
-    """The record of a built-in estimator after its reset (Q over the control period dt);
-    NoFilter without one; None for a plugin."""
+# The built-in filters: their objects hold the records their kernels update.
+_FILTERS: tuple[type, ...] = (EKF, HInfinityKF)
+
+
+def filter_record(est: object) -> Any:
+    """The record of a built-in estimator (its own, updated in place by the stages);
+    NoFilter without an estimator; None for a plugin."""
     if est is None:
         return comp.NoFilter(np.zeros(0), np.zeros((0, 0)))
-    kind = type(est)
-    if kind not in (EKF, HInfinityKF):
-        return None
-    assert belief is not None
-    model: Model = est.model  # type: ignore[attr-defined]
-    common = dict(
-        code=model.code,
-        prm=model.prm,
-        mask=vehicles.angle_flags(model.code),
-        x=np.array(belief.x, dtype=np.float64),
-        P=np.array(belief.P, dtype=np.float64),
-        meas_std=np.asarray(est.meas_std, dtype=np.float64),  # type: ignore[attr-defined]
-        Q=process_noise(est.process_var, n, dt),  # type: ignore[attr-defined]
-        max_step=float(est.max_step),  # type: ignore[attr-defined]
-    )
-    if kind is EKF:
-        return comp.EkfRecord(**common)  # type: ignore[arg-type]
-    return comp.HinfKfRecord(
-        **common,  # type: ignore[arg-type]
-        theta=float(est.theta),  # type: ignore[attr-defined]
-        W=np.ascontiguousarray(est.W, dtype=np.float64),  # type: ignore[attr-defined]
-    )
+    if type(est) in _FILTERS:
+        return est.record  # type: ignore[attr-defined]
+    return None
 
 
 def controller_record(ctrl: object, model: Model) -> Any:
@@ -167,16 +152,8 @@ def all_built_in(setup: Setup) -> bool:
     model = setup.model
     if not hasattr(setup.plant, "record"):
         return False
-    est = setup.estimator
-    f = filter_record(est, Belief(np.zeros(model.n), np.eye(model.n)), model.n, 1.0)
+    f = filter_record(setup.estimator)
     return f is not None and controller_record(setup.controller, model) is not None
-
-
-def belief_of(f: Any) -> Belief | None:
-    """The belief a built-in filter's record holds now (None: no filter, or a plugin)."""
-    if f is None or isinstance(f, comp.NoFilter):
-        return None
-    return Belief(f.x.copy(), f.P.copy())
 
 
 def controller_error(ctrl: object, code: float, figure: float) -> Exception:
@@ -185,11 +162,9 @@ def controller_error(ctrl: object, code: float, figure: float) -> Exception:
     return RiccatiInfeasible(rho, f"the control step was refused (code {int(code)})")
 
 
-def filter_error(est: object, code: float) -> Exception:
-    """The exception a built-in filter's refused step stands for."""
-    from unimoto.models.errors import EstimatorError
-
-    return EstimatorError(f"the filter refused the step (code {int(code)})")
+def filter_error(est: object, code: float, idx: np.ndarray) -> Exception:
+    """The exception a built-in filter's refused step (its status code) stands for."""
+    return est.error(int(code), idx)  # type: ignore[attr-defined, no-any-return]
 
 
 def singular_events(ctrl: object, arrays: RunArrays) -> int | None:

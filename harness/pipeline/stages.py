@@ -17,12 +17,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from unimoto.estimators.compiled.observability import unobservable_at
+from unimoto.estimators.observability import unobservable_at
 from unimoto.harness.pipeline import codes
 from unimoto.harness.pipeline.components import (
     control as controller_step,
 )
 from unimoto.harness.pipeline.components import (
+    filter_belief,
     filter_predict,
     filter_update,
     filter_velocity,
@@ -137,29 +138,30 @@ def estimate(k: int, f: object, s: Sensors, log: Log, run: Run) -> tuple[int, fl
     """Measure, update the filter, record its rows, test observability at the estimate."""
     z, idx = measure(k, s, log.x[k])
     if log.x_prior.shape[0]:
-        log.x_prior[k] = f.x
-        log.P_prior[k] = f.P
+        x, P = filter_belief(f)
+        log.x_prior[k] = x
+        log.P_prior[k] = P
         for j in range(len(idx)):
             log.z_meas[k, idx[j]] = z[j]
-    code, figure = filter_update(f, z, idx)
-    if code != codes.GO:
-        return code, figure, 0.0
+    status = filter_update(f, z, idx)
+    if status != 0:
+        return codes.FILTER, float(status), 0.0
     return belief(k, f, log, run)
 
 
 @kernel
 def belief(k: int, f: object, log: Log, run: Run) -> tuple[int, float, float]:
     """Record the filter's belief at step k, check it, and test observability there."""
-    log.x_hat[k] = f.x
+    x, P = filter_belief(f)
+    log.x_hat[k] = x
     if log.P_hat.shape[0]:
-        log.P_hat[k] = f.P
+        log.P_hat[k] = P
     filter_velocity(f, log.vel_hat[k])
-    n = len(f.x)
-    for j in range(n):
-        if not np.isfinite(f.x[j]):
+    for j in range(len(x)):
+        if not np.isfinite(x[j]):
             return codes.ESTIMATE_NOT_FINITE, 0.0, 0.0
     c0 = now(run)
-    observe(f.x, run)
+    observe(x, run)
     run.spent[OBSERVABILITY_S] += now(run) - c0
     return codes.GO, 0.0, 0.0
 
@@ -183,7 +185,7 @@ def control(k: int, c: object, f: object, log: Log, run: Run) -> tuple[int, floa
     """The controller's input at step k from the belief (the filter's, or the true state),
     checked finite; the velocity the estimate implies where the filter has none."""
     if log.x_hat.shape[0]:
-        x = f.x.copy()
+        x = filter_belief(f)[0].copy()
         vel = log.vel_hat[k].copy()
         have_vel = filter_velocity(f, vel)
     else:
@@ -235,4 +237,5 @@ def prediction_input(k: int, p: object, s: Sensors, u: FloatArray) -> FloatArray
 @kernel
 def predict(k: int, p: object, f: object, s: Sensors, log: Log, run: Run) -> tuple[int, float]:
     """The filter's time update over the period with `prediction_input`."""
-    return filter_predict(f, prediction_input(k, p, s, log.u[k]), run.dt)
+    status = filter_predict(f, prediction_input(k, p, s, log.u[k]), run.dt)
+    return (codes.GO, 0.0) if status == 0 else (codes.FILTER, float(status))
