@@ -18,7 +18,6 @@ compiled motorcycle plant's, the unicycle's whole step), before its loop starts.
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import sys
 import time
@@ -123,10 +122,9 @@ def _groups(setup: Setup) -> tuple[str, ...]:
 
 def _call_stage() -> None:
     """One call of each stage-loop kernel with the loop's argument types."""
-    from unimoto.controllers.compiled import flatness, hinf
-    from unimoto.controllers.compiled import riccati as cr
+    from unimoto.controllers import flatness, hinf
     from unimoto.estimators.compiled import ekf, hinf_kf, observability
-    from unimoto.models import vehicles
+    from unimoto.models import motorcycle, vehicles
 
     prm = np.array([1.4, 0.6, 0.55, 9.81, 0.0, 0.0])
     x = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 4.0, 0.0])
@@ -137,18 +135,17 @@ def _call_stage() -> None:
     z = np.zeros(2)
     R = np.eye(2) * 0.01
     P = np.eye(7)
-    inf = np.full(2, np.inf)
-    hinf.step(
-        vehicles.MOTORCYCLE, prm, mask, x, u, x, u, True, Q, 0.1, 10.0, 2, 1.5, False, Q,
-        math.nan, -inf, inf, cr.RULES,
-    )  # fmt: skip
+    ctl = hinf.HinfController(model=motorcycle.motorcycle_model(), r=0.1, rho=10.0, q=[1.0] * 7)
+    ctl.reset(u)
+    hinf.STEP.run("compiled")(ctl.record, x, x, u)
     ekf.predict(vehicles.MOTORCYCLE, prm, mask, x, P, u, 0.01, Q, 0.01)
     ekf.update(mask, x, P, z, idx, R)
     hinf_kf.predict(vehicles.MOTORCYCLE, prm, mask, x, P, u, 0.01, Q, 0.01)
     hinf_kf.update(mask, x, P, z, idx, R, 0.0, P)
     observability.unobservable_at(vehicles.MOTORCYCLE, prm, x, u, np.eye(7)[:2], 1e-9)
     v2 = np.zeros(2)
-    flatness.step(x[:3].copy(), v2, False, v2, v2, v2, 1.0, 6.0, 5.0, 0.01, 0.1)
+    flat = flatness.make_record(kp=6.0, kd=5.0, dt=0.01, xi_min=0.1, xi=1.0)
+    flatness.STEP.run("compiled")(flat, x[:3].copy(), v2, False, v2, v2, v2)
 
 
 def _one_body() -> tuple[Any, Any]:
@@ -181,7 +178,6 @@ def _call_fused() -> None:
     check returns at once, so the arrays' contents do not matter) and of the filters'
     predictions it is paired with."""
     from unimoto.controllers.compiled import fused
-    from unimoto.controllers.compiled import riccati as cr
     from unimoto.estimators.compiled import ekf, hinf_kf
     from unimoto.models import vehicles
 
@@ -201,7 +197,7 @@ def _call_fused() -> None:
     fused.decide(
         0, far, vehicles.MOTORCYCLE, prm, mask, fused.HINF_KF, f1, Q.copy(), i, np.ones(2), i,
         b, np.zeros(2), np.eye(2), 0.0, Q, np.zeros((2, n)), np.zeros(n + 1, dtype=np.int64),
-        f1, u, True, Q, 1.0, 10.0, 2, 1.5, np.full(m, -np.inf), np.full(m, np.inf), cr.RULES,
+        f1, u, True, Q, 1.0, 10.0, 2, 1.5, np.full(m, -np.inf), np.full(m, np.inf), fused.RULES,
         Q.copy(), u.copy(), np.zeros(2), f2, f3, f2, f3, f2, np.zeros((2, 2)), np.zeros(2), b,
         f3, f3, np.zeros((2, n, m)), np.zeros((2, m)), 100.0,
     )  # fmt: skip
@@ -210,9 +206,9 @@ def _call_fused() -> None:
 def twin(obj: object) -> object | None:
     """The compiled twin of a built-in controller or estimator, configured as `obj` (its
     attributes copied), or None when it has none (a plugin, another class, a model without
-    kernels, options the kernels do not cover)."""
-    from unimoto.controllers.compiled.flatness import CompiledFlatnessController
-    from unimoto.controllers.compiled.hinf import CompiledHinfController, CompiledLqrController
+    kernels, options the kernels do not cover). The controllers of the one source
+    (H-infinity, LQR, flatness) are their own: `obj` itself where it runs its kernels
+    compiled (the "scipy" solver is Python)."""
     from unimoto.controllers.flatness import FlatnessController
     from unimoto.controllers.hinf import HinfController, LqrController
     from unimoto.estimators.compiled.ekf import CompiledEKF
@@ -222,10 +218,10 @@ def twin(obj: object) -> object | None:
     from unimoto.models.vehicles import encode
 
     kind = type(obj)  # exact classes only: a subclass may change what a step does
+    if kind in (HinfController, LqrController, FlatnessController):
+        compiled = getattr(obj, "backend", None) == "compiled"
+        return obj if compiled and getattr(obj, "solver", "fast") != "scipy" else None
     table: dict[type, type] = {
-        HinfController: CompiledHinfController,
-        LqrController: CompiledLqrController,
-        FlatnessController: CompiledFlatnessController,
         EKF: CompiledEKF,
         HInfinityKF: CompiledHInfinityKF,
     }
@@ -233,8 +229,6 @@ def twin(obj: object) -> object | None:
         return None
     model = getattr(obj, "model", None)
     if model is not None and encode(model) is None:
-        return None
-    if isinstance(obj, HinfController) and (obj.L is not None or obj.solver != "fast"):
         return None
     out: Any = object.__new__(table[kind])
     out.__dict__.update(obj.__dict__)
@@ -268,6 +262,7 @@ def apply(setup: Setup) -> CompiledSetup:
     Kernels are compiled or loaded first (`warm`), so no compile happens inside the loop.
     """
     if not enabled():
+        _interpreted(setup.controller)
         return CompiledSetup(setup, (), None)
     from unimoto.models.vehicles import encode
 
@@ -292,6 +287,15 @@ def apply(setup: Setup) -> CompiledSetup:
     for group in _groups(new):
         load(group)
     return CompiledSetup(new, tuple(parts), unobservable)
+
+
+def _interpreted(controller: object) -> None:
+    """The reference path runs the one-source controllers' kernels as written."""
+    from unimoto.controllers.flatness import FlatnessController
+    from unimoto.controllers.hinf import HinfController, LqrController
+
+    if type(controller) in (HinfController, LqrController, FlatnessController):
+        controller.backend = "interpreted"  # type: ignore[attr-defined]
 
 
 def _observability_test(
@@ -327,7 +331,7 @@ def _step_args(n: int, nu: int) -> tuple[Any, ...]:
     """The arguments of a whole-step kernel after its plant tuple (rows, sens, filt, ctl,
     pred, spent, ts), with harness/fused.py's types, for 2 steps of an n-state, nu-input
     model (the kernels sample only on these: no decision, no physics step)."""
-    from unimoto.controllers.compiled import riccati as cr
+    from unimoto.controllers.compiled import fused
 
     N = 2
     i64, b = np.zeros(3, dtype=np.int64), np.zeros(3, dtype=bool)
@@ -340,7 +344,7 @@ def _step_args(n: int, nu: int) -> tuple[Any, ...]:
             np.zeros(n + 1, dtype=np.int64))  # fmt: skip
     Q, v = np.eye(n), np.zeros(nu)
     ctl = (1, np.zeros(6), np.zeros(n, dtype=bool), True, Q, 1.0, 10.0, 2, 1.5, v, v,
-           cr.RULES, Q, v, np.zeros(2), f2, f3, f2, f3, f2, np.zeros((N, 2)), f1,
+           fused.RULES, Q, v, np.zeros(2), f2, f3, f2, f3, f2, np.zeros((N, 2)), f1,
            np.zeros(N, dtype=bool), f3, f3, np.zeros((N, n, nu)), np.zeros((N, nu)),
            f1)  # fmt: skip
     pred = (0, Q, 0.0, 0.01)

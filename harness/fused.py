@@ -39,11 +39,17 @@ def eligible(setup: Setup) -> bool:
     """Whether the fused loop runs this (compiled) setup: a compiled H-infinity or LQR
     controller, and no estimator or a compiled EKF or H-infinity KF with sensors that
     measure distinct states."""
-    from unimoto.controllers.compiled.hinf import CompiledHinfController, CompiledLqrController
+    from unimoto.controllers.hinf import HinfController, LqrController
     from unimoto.estimators.compiled.ekf import CompiledEKF
     from unimoto.estimators.compiled.hinf_kf import CompiledHInfinityKF
 
-    if type(setup.controller) not in (CompiledHinfController, CompiledLqrController):
+    ctl = setup.controller
+    if type(ctl) not in (HinfController, LqrController):
+        return False
+    assert isinstance(ctl, HinfController)
+    if ctl.backend != "compiled" or ctl.model.code < 0 or ctl.L is not None:
+        return False
+    if ctl.solver != "fast":
         return False
     est = setup.estimator
     if est is None:
@@ -81,8 +87,6 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
     signal. Raises Refused at a step the fused loop does not decide. bar: a progress bar
     (tqdm) to advance by one per step, or None."""
     from unimoto.controllers.compiled import fused
-    from unimoto.controllers.compiled import riccati as cr
-    from unimoto.controllers.compiled.hinf import POLICY
     from unimoto.estimators.ekf import meas_noise
     from unimoto.models.errors import EstimatorError
 
@@ -136,17 +140,18 @@ def run_fused(run: _Run, bar: Any = None) -> Failure | None:
     obs_counts[n] = n
     # The kernel's argument types are fixed (harness/compiled.py warms that one signature).
     f64 = np.float64
-    code, prm, angles = int(ctrl._code), np.ascontiguousarray(ctrl._prm, f64), ctrl._angles
+    rec = ctrl.record  # controllers/hinf.py HinfRecord, as reset made it
+    code, prm, angles = int(rec.code), rec.prm, rec.angles
     P_prev = np.array(ctrl.Q, dtype=f64)
-    u_prev = np.array(ctrl._u_prev, dtype=f64)
+    u_prev = np.array(rec.u_prev, dtype=f64)
     cstate = np.array([0.0, np.nan])
     Q, r, rho = np.ascontiguousarray(ctrl.Q, f64), float(ctrl.r), float(ctrl.rho)
-    policy, margin = int(POLICY[ctrl.on_infeasible]), float(ctrl.rho_margin)
-    lo, hi = np.ascontiguousarray(ctrl._lo, f64), np.ascontiguousarray(ctrl._hi, f64)
+    policy, margin = int(rec.policy), float(ctrl.rho_margin)
+    lo, hi = rec.u_min, rec.u_max
     ff = bool(ctrl.feedforward)
     assert a.P_ctrl is not None and a.A_lin is not None and a.B_lin is not None
     # The arguments of a step, packed as the motorcycle kernel takes them.
-    ctl_args = (code, prm, angles, ff, Q, r, rho, policy, margin, lo, hi, cr.RULES, P_prev,
+    ctl_args = (code, prm, angles, ff, Q, r, rho, policy, margin, lo, hi, fused.RULES, P_prev,
                 u_prev, cstate, *rows, a.rho_used, a.feasible, a.P_ctrl, a.A_lin, a.B_lin, a.u,
                 a.solve_us)  # fmt: skip
     filt = (kind, fx, fP, R_all, theta, W, C_obs, obs_counts)

@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 
-from unimoto.models.base import FloatArray
 from unimoto.models import lapack
+from unimoto.models.base import FloatArray
 from unimoto.models.kernel import kernel
 
 CHAR_N, CHAR_V, CHAR_U, CHAR_T, CHAR_E, CHAR_S = 78, 86, 85, 84, 69, 83  # option letters
@@ -34,8 +34,10 @@ def int32(v: int) -> np.ndarray:
 
 @kernel
 def fortran(M: FloatArray) -> FloatArray:
-    """A C-ordered buffer holding M in column-major order (its transpose, copied)."""
-    return np.ascontiguousarray(M.T)
+    """A C-ordered buffer holding M in column-major order (its transpose, always copied:
+    LAPACK writes into it, and np.ascontiguousarray would hand back M's own memory where
+    M.T is already contiguous, a vector's or a 1 x 1 matrix's)."""
+    return M.T.copy()
 
 
 @kernel
@@ -257,3 +259,41 @@ def cluster_condition(T: FloatArray, select: np.ndarray, lwork: int) -> float:
     )  # fmt: skip
     alive((job, compq, kk, m, info, one, lw), (a, q, wr, wi, s, sep, work), (sel, iwork))
     return s[0]
+
+
+CHAR_L = 76
+
+
+@kernel
+def eigvalsh(M: FloatArray) -> FloatArray:
+    """The eigenvalues (n,), ascending, of the symmetric M (n x n), as np.linalg.eigvalsh
+    computes them: dsyevd without vectors on the lower triangle, with the workspace LAPACK
+    asks for (nan where it fails)."""
+    n = M.shape[0]
+    a = fortran(M)
+    w = np.empty(n)
+    info = int32(0)
+    nn = int32(n)
+    jobz, uplo = char(CHAR_N), char(CHAR_L)
+    query = np.zeros(1)
+    iquery = np.zeros(1, dtype=np.int32)
+    ask = int32(-1)
+    lapack.dsyevd(
+        jobz.ctypes.data, uplo.ctypes.data, nn.ctypes.data, a.ctypes.data, nn.ctypes.data,
+        w.ctypes.data, query.ctypes.data, ask.ctypes.data, iquery.ctypes.data,
+        ask.ctypes.data, info.ctypes.data,
+    )  # fmt: skip
+    alive((jobz, uplo, nn, info, ask), (a, w, query), iquery)
+    lw = int32(max(1, int(query[0])))
+    liw = int32(max(1, iquery[0]))
+    work = np.empty(lw[0])
+    iwork = np.empty(liw[0], dtype=np.int32)
+    lapack.dsyevd(
+        jobz.ctypes.data, uplo.ctypes.data, nn.ctypes.data, a.ctypes.data, nn.ctypes.data,
+        w.ctypes.data, work.ctypes.data, lw.ctypes.data, iwork.ctypes.data,
+        liw.ctypes.data, info.ctypes.data,
+    )  # fmt: skip
+    alive((jobz, uplo, nn, info, lw, liw), (a, w, work), iwork)
+    if info[0] != 0:
+        w[:] = np.nan
+    return w

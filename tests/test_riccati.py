@@ -205,28 +205,23 @@ def test_semidefinite_solution_is_named():
 def test_newton_refinement_keys_on_the_check_not_the_text(monkeypatch):
     """CAREX 7 (B = [1e-6; 0]): the Schur P misses the residual and Newton refines it.
 
-    The refinement must follow from `RiccatiInfeasible.check`: with every refusal's text
-    replaced, the same solution comes out the same way.
+    The refinement follows from the check code the kernel returns: with every refusal's
+    text replaced (the one table of reasons), the same solution comes out the same way.
     """
     A, S, Q = np.diag([1.0, -2.0]), np.diag([1e-12, 0.0]), np.ones((2, 2))
     sol = solve_are(A, S, Q)
     assert sol.method == "schur+newton" and sol.residual <= 1e-9
     from unimoto.controllers import riccati
 
-    original = riccati._check
-
-    def reworded(*args, **kwargs):
-        try:
-            return original(*args, **kwargs)
-        except RiccatiInfeasible as exc:
-            raise RiccatiInfeasible(
-                exc.rho, "reworded", check=exc.check, value=exc.value, threshold=exc.threshold
-            ) from None
-
-    monkeypatch.setattr(riccati, "_check", reworded)
+    reworded = {
+        code: (check, lambda f, n: "reworded") for code, (check, _) in riccati._REASONS.items()
+    }
+    monkeypatch.setattr(riccati, "_REASONS", reworded)
     again = solve_are(A, S, Q)
     assert again.method == "schur+newton"
     np.testing.assert_array_equal(again.P, sol.P)
+    with pytest.raises(RiccatiInfeasible, match="reworded"):
+        solve_are(np.diag([-1.0, 1.0]), np.eye(2), np.diag([0.0, 1.0]))
 
 
 def test_eq_7_19_mapping():

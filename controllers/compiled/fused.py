@@ -4,12 +4,13 @@
 parts, in one kernel: measure (the noise drawn beforehand, same stream), fuse the
 measurements in the EKF (eq. 7.64) or the H-infinity Kalman filter (eq. 7.115), test
 observability at the estimate, run the H-infinity / LQR control step (eqs. 7.12-7.13,
-7.102, 7.27; controllers/compiled/hinf.py), and write the step's row of every run array.
-It calls the very kernels the stage loop calls, in the same order on the same numbers, so
-its rows equal the stage loop's bit for bit (tests/test_compiled_path.py).
+7.102, 7.27; controllers/hinf.py `step`, on a record of the arguments), and write the
+step's row of every run array. It calls the very kernels the stage loop calls, in the same
+order on the same numbers, so its rows equal the stage loop's bit for bit
+(tests/test_compiled_path.py).
 
 A step the kernel does not decide itself returns REFUSED with nothing of the run ended:
-the Python controller's delegated cases (no P to hold, a Schur form that failed), a
+a step the controller refuses (no P to hold, on_infeasible "error"), a
 filter's refusal, a non-finite estimate or input, a position error beyond the divergence
 bound. The caller then runs the whole run again on the stage loop, whose Python code gives
 the reference implementation's outcome and message (harness/fused.py).
@@ -19,11 +20,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from unimoto.controllers.compiled import hinf
+from unimoto.controllers import hinf, riccati
 from unimoto.estimators.compiled import ekf, hinf_kf
 from unimoto.estimators.compiled.observability import unobservable_at
-from unimoto.models.base import FloatArray
 from unimoto.models import vehicles
+from unimoto.models.base import FloatArray
 from unimoto.models.compiled.jit import njit
 
 DECIDED = 0
@@ -32,6 +33,10 @@ REFUSED = 1
 NO_FILTER = 0
 EKF = 1
 HINF_KF = 2
+
+# The `rules` argument of `decide`: unread (the Riccati solver has one set of acceptance
+# rules now); the slot keeps the callers' argument layout.
+RULES = 1
 
 
 @njit
@@ -156,12 +161,17 @@ def decide(
                 missing += 1
         obs_counts[n] = min(obs_counts[n], n - missing)
         belief = fx.copy()
-    outcome, u, P, rho_i, ok_rho, A, B = hinf.step(
-        code, prm, angles, belief, u_prev, x_ref, u_ff, feedforward, Q, r, rho, policy,
-        rho_margin, cstate[0] != 0.0, P_prev, cstate[1], u_min, u_max, rules,
+    have_P = np.empty(1, dtype=np.bool_)
+    have_P[0] = cstate[0] != 0.0
+    rho_P = np.full(1, cstate[1])
+    rec = hinf.HinfRecord(
+        code, prm, angles, Q, np.zeros((n, 0)), True, r, rho, policy, rho_margin, riccati.FAST,
+        riccati.TOL, feedforward, True, u_min, u_max, u_prev, P_prev, have_P, rho_P,
     )  # fmt: skip
-    if outcome != hinf.DONE:
+    out = hinf.step(rec, belief, x_ref, u_ff)
+    if out.status != hinf.DONE:
         return REFUSED
+    u, P, rho_i, ok_rho, A, B = out.u, out.P, out.rho_used, out.feasible, out.A, out.B
     for j in range(len(u)):
         if not np.isfinite(u[j]):
             return REFUSED

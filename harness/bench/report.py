@@ -1,8 +1,9 @@
 """The benchmark table; `unimoto bench` (or `python -m unimoto.harness.bench.report`) prints it.
 
-`bench_riccati_compiled` times the compiled Riccati solve (controllers/compiled/riccati.py,
-checks included) against a bare scipy.linalg.solve_continuous_are call on the same problem:
-scipy's own time, none of the project's checks added to it.
+`bench_riccati_compiled` times the compiled Riccati solve (the `SOLVE` entry of
+controllers/riccati.py on S of eq. 7.102, checks included) against a bare
+scipy.linalg.solve_continuous_are call on the same problem: scipy's own time, none of the
+project's checks added to it.
 
 `bench_riccati` times the Riccati solve of the H-infinity controller (eq. 7.102)
 at seeded operating points, the way the controller calls it: scipy's CARE (the
@@ -201,14 +202,23 @@ def _bare_scipy(pb: _Problem, p: _Point) -> object:
     return scipy.linalg.solve_continuous_are(p.A, Baug, pb.Q, R)
 
 
-def _bench_compiled_problem(pb: _Problem, repeats: int) -> dict[str, float]:
-    from unimoto.controllers.compiled import riccati as cr
+def _compiled_solve(pb: _Problem, p: _Point) -> tuple[int, FloatArray]:
+    """(code, P) of eq. 7.102 at p by the compiled `SOLVE` entry (fast method, no warm
+    start), S built first."""
+    from unimoto.controllers import riccati
 
+    S = riccati.riccati_s(p.B, r=pb.r, rho=pb.rho)
+    none = np.zeros_like(S)
+    out = riccati.SOLVE.run("compiled")(p.A, S, pb.Q, none, False, riccati.FAST, riccati.TOL)
+    return int(out[0]), out[1]
+
+
+def _bench_compiled_problem(pb: _Problem, repeats: int) -> dict[str, float]:
     pts, K = pb.points, len(pb.points)
-    cr.solve_are(pts[0].A, pts[0].B, pb.Q, r=pb.r, rho=pb.rho)  # compile or load
+    _compiled_solve(pb, pts[0])  # compile or load
     diffs = []
     for p in pts:
-        status, P = cr.solve_are(p.A, p.B, pb.Q, r=pb.r, rho=pb.rho)
+        status, P = _compiled_solve(pb, p)
         ref = np.asarray(_bare_scipy(pb, p))
         diffs.append(float(np.linalg.norm(P - ref) / np.linalg.norm(ref)) if status == 0 else 1.0)
 
@@ -216,8 +226,7 @@ def _bench_compiled_problem(pb: _Problem, repeats: int) -> dict[str, float]:
         return _bare_scipy(pb, pts[k % K])
 
     def compiled_call(k: int) -> object:
-        p = pts[k % K]
-        return cr.solve_are(p.A, p.B, pb.Q, r=pb.r, rho=pb.rho)
+        return _compiled_solve(pb, pts[k % K])
 
     scipy_us = _median_us(scipy_call, repeats)
     fast_us = _median_us(compiled_call, repeats)
