@@ -1,10 +1,12 @@
 """The compiled path: whether it runs, and compiling (or loading) its kernels once.
 
-The built-in controllers and estimators have compiled twins (controllers/compiled,
-estimators/compiled) that give the reference implementation's results bit for bit (every
-shipped scenario, full length, metrics and trajectories: tests/test_compiled_path.py).
-UNIMOTO_COMPILED=1 in the environment runs them, UNIMOTO_COMPILED=0 the reference path
-(the pure-Python code); unset, DEFAULT decides. A plugin, or a component without a twin,
+The built-in estimators have compiled twins (estimators/compiled) that give the reference
+implementation's results bit for bit (every shipped scenario, full length, metrics and
+trajectories: tests/test_compiled_path.py); the built-in controllers (H-infinity, LQR,
+flatness) are one source and run their kernels on their `backend`. UNIMOTO_COMPILED=1 in
+the environment runs the twins and the controllers' compiled backend, UNIMOTO_COMPILED=0
+the reference path (the pure-Python code, the controllers' interpreted backend); unset,
+DEFAULT decides. A plugin, or a component without a twin,
 runs its Python code either way; the metrics say which parts ran compiled.
 
 numba compiles a kernel at its first call and keeps it on disk (models/compiled/jit.py says

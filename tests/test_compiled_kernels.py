@@ -227,7 +227,8 @@ def _pair(cls: type, **kw: object) -> tuple[HinfController, HinfController]:
 def test_hinf_step_backends_equal(vehicle: str, policy: str, solver: str, general_L: bool) -> None:
     """A run of steps with rho low enough that some are infeasible (rho raised or held, or
     the error raised): the same inputs, P, A, B, rho and feasibility bit for bit, the same
-    refusals and messages; where the configured rho was feasible, P is scipy's to 1e-9."""
+    refusals and messages; a P solved at the step (not held) is scipy's at the rho used, to
+    1e-9, where scipy's own P passes the checks."""
     rng = np.random.default_rng(6)
     if vehicle == "unicycle":
         model = unicycle.unicycle_model()
@@ -248,7 +249,8 @@ def test_hinf_step_backends_equal(vehicle: str, policy: str, solver: str, genera
     x = np.zeros(n)
     if n == 7:
         x[5] = 4.0
-    raised = oracle = 0
+    raised = oracle = solved = 0
+    P_last: np.ndarray | None = None
     for k in range(60):
         x_ref = x + rng.normal(size=n) * 0.05
         ref = _Ref(x_ref, u0 + rng.normal(size=2) * 0.1)
@@ -263,18 +265,24 @@ def test_hinf_step_backends_equal(vehicle: str, policy: str, solver: str, genera
         for name in ("P", "A", "B"):
             np.testing.assert_array_equal(getattr(ib, name), getattr(ia, name))
         raised += not ia.feasible
-        if ia.feasible and solver == "fast":
-            P_s = scipy_care(ia.A, ia.B, a.Q, r=0.1, rho=rho, L=L)
-            if np.linalg.eigvalsh(0.5 * (P_s + P_s.T))[0] > 0.0:
-                assert np.linalg.norm(ia.P - P_s) <= 1e-9 * np.linalg.norm(P_s)
-                oracle += 1
+        held = P_last is not None and np.array_equal(ia.P, P_last)
+        P_last = ia.P.copy()
+        solved += not held
+        if not held and solver == "fast":  # solved here, at rho_used: scipy where it is right
+            try:
+                P_s = solve_hinf_are(ia.A, ia.B, a.Q, r=0.1, rho=ia.rho_used, L=L, method="scipy").P
+            except RiccatiInfeasible:
+                continue
+            assert np.linalg.norm(ia.P - P_s) <= 1e-9 * np.linalg.norm(P_s)
+            oracle += 1
     sa, sb = a.stats(), b.stats()
     assert (sa.solves, sa.infeasible) == (sb.solves, sb.infeasible)
     assert _same(sa.rho_used_max, sb.rho_used_max)
     if vehicle == "unicycle" and policy != "error":
         assert raised > 0  # the infeasible branch ran
-    if solver == "fast" and policy != "error":
-        assert oracle > 0
+    if vehicle == "unicycle" and solver == "fast" and policy != "error":
+        assert oracle > 10  # steps whose P scipy confirms
+    assert oracle > 0 or solved == 0 or solver != "fast"
 
 
 def _linear_model(A: np.ndarray, B: np.ndarray) -> Model:
