@@ -29,7 +29,7 @@ import numpy as np
 from unimoto.harness.build import Setup
 from unimoto.harness.output.arrays import RunArrays
 from unimoto.harness.pipeline import codes, records, stages
-from unimoto.harness.pipeline.log import Log, log_of
+from unimoto.harness.pipeline.log import log_of
 from unimoto.harness.pipeline.step import STEP
 from unimoto.harness.plugins import ControllerPlugin, DiagnosticSeries, EstimatorPlugin, PluginError
 from unimoto.harness.references.table import TabulatedReference
@@ -279,7 +279,8 @@ class _Loop:
         if code == codes.INPUT_NOT_FINITE:
             return Failure("diverged", "controller returned a non-finite input", t)
         if code == codes.CONTROLLER:
-            return failure_of(records.controller_error(self.setup.controller, f1, f2), t)
+            exc = records.controller_error(self.setup.controller, t, self._belief(k), self.ref)
+            return failure_of(exc, t)
         if code == codes.FILTER:
             idx = self.sensors.idx
             return failure_of(records.filter_error(self.setup.estimator, f1, idx), t)
@@ -290,10 +291,24 @@ class _Loop:
         p = self.setup.plant.record  # type: ignore[attr-defined]
         return (k, True, self.contacts(), p, self.sensors, self.filt, self.ctrl, self.log, self.run)
 
+    def _belief(self, k: int) -> Belief:
+        """The belief the controller acted on at step k."""
+        a = self.arrays
+        if a.x_hat is not None and self.setup.estimator is not None:
+            return self.setup.estimator.belief
+        return Belief.exact(a.x[k].copy(), velocity=a.vel[k].copy())
+
     def fused_steps(self, bar: Any) -> Failure | None:
         """Every step one call of `control_step`."""
         step = STEP.run(self.backend)
-        p, s, f, c, log, run = self.setup.plant.record, self.sensors, self.filt, self.ctrl, self.log, self.run  # type: ignore[attr-defined]
+        p, s, f, c, log, run = (
+            self.setup.plant.record,
+            self.sensors,
+            self.filt,
+            self.ctrl,
+            self.log,
+            self.run,
+        )  # type: ignore[attr-defined]
         stop, n = self.stop, self.n_steps
         for k in range(n + 1):
             stop_now = stop is not None and stop.signum is not None
@@ -396,7 +411,9 @@ class _Loop:
         if belief.velocity is not None:
             a.vel_hat[k] = belief.velocity
         if not np.all(np.isfinite(belief.x)):
-            return Failure("diverged", f"the {self.scn.estimator.kind} estimate is not finite", k * self.dt)
+            return Failure(
+                "diverged", f"the {self.scn.estimator.kind} estimate is not finite", k * self.dt
+            )
         c0 = time.perf_counter()
         stage.observe(np.ascontiguousarray(belief.x, dtype=np.float64), self.run)
         self.run.spent[stages.OBSERVABILITY_S] += time.perf_counter() - c0
@@ -532,5 +549,3 @@ def _progress_bar(total: int, desc: str) -> Any:
 
     tqdm.monitor_interval = 0  # no monitor thread: worker processes are forked
     return tqdm(total=total, unit="step", desc=desc, leave=False)
-
-

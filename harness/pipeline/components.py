@@ -20,12 +20,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from unimoto.controllers.compiled import flatness, hinf
+from unimoto.controllers import flatness, hinf
 from unimoto.estimators import ekf, hinf_kf
 from unimoto.harness.pipeline import codes
 from unimoto.harness.pipeline.log import Log
 from unimoto.models.base import FloatArray
-from unimoto.models.kernel import generic, kernel
+from unimoto.models.kernel import generic
 
 filter_update = generic("filter_update", 3)
 filter_predict = generic("filter_predict", 3)
@@ -109,39 +109,6 @@ _paper_state_filter(hinf_kf.HinfKfRecord, hinf_kf)
 # ------------------------------------------------------------------ controllers
 
 
-class HinfRecord(NamedTuple):
-    """The H-infinity / LQR controller (controllers/hinf.py)."""
-
-    code: int
-    prm: FloatArray
-    angles: np.ndarray
-    feedforward: bool
-    Q: FloatArray
-    r: float
-    rho: float
-    policy: int
-    rho_margin: float
-    u_min: FloatArray
-    u_max: FloatArray
-    rules: int
-    u_prev: FloatArray
-    P: FloatArray
-    have_P: np.ndarray
-    rho_P: FloatArray
-
-
-class FlatnessRecord(NamedTuple):
-    """The flatness controller (controllers/flatness.py): gains, period, guard, xi (1,),
-    the singular steps counted (1,)."""
-
-    kp: float
-    kd: float
-    dt: float
-    xi_min: float
-    xi: FloatArray
-    singular_events: np.ndarray
-
-
 class FeedforwardRecord(NamedTuple):
     """controller.kind none: no feedback; the input is the reference's feedforward u*."""
 
@@ -156,44 +123,31 @@ def _feedforward_control(
     return codes.GO, 0.0, 0.0
 
 
-@control.register(HinfRecord)
+@control.register(hinf.HinfRecord)
 def _hinf_control(
-    c: HinfRecord, k: int, x: FloatArray, vel: FloatArray, have_vel: bool, log: Log
+    c: hinf.HinfRecord, k: int, x: FloatArray, vel: FloatArray, have_vel: bool, log: Log
 ) -> tuple[int, float, float]:
-    outcome, u, P, rho_i, ok_rho, A, B = hinf.step(
-        c.code, c.prm, c.angles, x, c.u_prev, log.x_ref[k], log.u_ff[k], c.feedforward, c.Q,
-        c.r, c.rho, c.policy, c.rho_margin, c.have_P[0], c.P, c.rho_P[0], c.u_min, c.u_max,
-        c.rules,
-    )  # fmt: skip
-    if outcome != hinf.DONE:
-        return codes.CONTROLLER, float(outcome), 0.0
-    log.rho_used[k] = rho_i
-    log.feasible[k] = ok_rho
+    """The H-infinity / LQR step (controllers/hinf.py) at the belief x, with its rows."""
+    out = hinf.step(c, x, log.x_ref[k], log.u_ff[k])
+    if out.status != hinf.DONE:
+        return codes.CONTROLLER, float(out.status), float(out.check)
+    log.rho_used[k] = out.rho_used
+    log.feasible[k] = out.feasible
     if log.P_ctrl.shape[0]:
-        log.P_ctrl[k] = P
-        log.A_lin[k] = A
-        log.B_lin[k] = B
-    log.u[k] = u
-    c.P[:, :] = P
-    c.have_P[0] = True
-    c.rho_P[0] = rho_i
-    c.u_prev[:] = u
+        log.P_ctrl[k] = out.P
+        log.A_lin[k] = out.A
+        log.B_lin[k] = out.B
+    log.u[k] = out.u
     return codes.GO, 0.0, 0.0
 
 
-@control.register(FlatnessRecord)
+@control.register(flatness.FlatnessRecord)
 def _flatness_control(
-    c: FlatnessRecord, k: int, x: FloatArray, vel: FloatArray, have_vel: bool, log: Log
+    c: flatness.FlatnessRecord, k: int, x: FloatArray, vel: FloatArray, have_vel: bool, log: Log
 ) -> tuple[int, float, float]:
+    """The flatness step (controllers/flatness.py) on the flat reference's row k."""
     fl = log.flat[k]
-    v, omega, xi_next, singular = flatness.step(
-        x, vel, have_vel, fl[0:2].copy(), fl[2:4].copy(), fl[4:6].copy(), c.xi[0], c.kp,
-        c.kd, c.dt, c.xi_min,
-    )  # fmt: skip
-    c.xi[0] = xi_next
-    c.singular_events[0] += 1 if singular else 0
+    u, singular = flatness.step(c, x, vel, have_vel, fl[0:2].copy(), fl[2:4].copy(), fl[4:6].copy())
     log.singular[k] = singular
-    log.u[k, 0] = v
-    log.u[k, 1] = omega
+    log.u[k] = u
     return codes.GO, 0.0, 0.0
-

@@ -9,7 +9,6 @@ grouped, so drawing a run's rows at once gives the numbers of drawing them step 
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -24,12 +23,9 @@ from unimoto.harness.pipeline import components as comp
 from unimoto.harness.pipeline.stages import Sensors
 from unimoto.harness.references.table import TabulatedReference
 from unimoto.harness.sensors import Sensors as SensorSet
-from unimoto.models import vehicles
 from unimoto.models.base import FloatArray, Model
 from unimoto.models.belief import Belief
 from unimoto.models.errors import RiccatiInfeasible
-
-_POLICY = {"error": 0, "hold": 1, "raise_rho": 2}
 
 
 def is_riccati(ctrl: object, n: int) -> bool:
@@ -69,9 +65,7 @@ def sensors_record(
     st, ins = sensors.state, sensors.inputs
     noise = rng.standard_normal((n_steps, len(st.idx)))
     in_noise = (
-        rng_odo.standard_normal((n_steps, len(ins.idx)))
-        if len(ins.idx)
-        else np.zeros((n_steps, 0))
+        rng_odo.standard_normal((n_steps, len(ins.idx))) if len(ins.idx) else np.zeros((n_steps, 0))
     )
     return Sensors(
         idx=st.idx.astype(i64),
@@ -101,37 +95,15 @@ def filter_record(est: object) -> Any:
 
 
 def controller_record(ctrl: object, model: Model) -> Any:
-    """The record of a built-in controller after its reset; None for a plugin."""
+    """The record of a built-in controller after its reset (its own, updated in place by
+    the stages); None for a plugin, or a built-in whose step is not a kernel (the scipy
+    solver, a model without kernels)."""
     kind = type(ctrl)
     if kind in (HinfController, LqrController):
         c: Any = ctrl
-        m = model.m
-        if c.L is not None or c.solver != "fast":
-            return None
-        return comp.HinfRecord(
-            code=model.code,
-            prm=model.prm,
-            angles=vehicles.angle_flags(model.code),
-            feedforward=bool(c.feedforward),
-            Q=np.ascontiguousarray(c.Q, dtype=np.float64),
-            r=float(c.r),
-            rho=float(c.rho),
-            policy=_POLICY[c.on_infeasible],
-            rho_margin=float(c.rho_margin),
-            u_min=np.full(m, -np.inf) if c.u_min is None else np.asarray(c.u_min, np.float64),
-            u_max=np.full(m, np.inf) if c.u_max is None else np.asarray(c.u_max, np.float64),
-            rules=1,
-            u_prev=np.array(c._u_prev, dtype=np.float64),
-            P=np.array(c.Q, dtype=np.float64),
-            have_P=np.zeros(1, dtype=np.bool_),
-            rho_P=np.array([math.nan]),
-        )
+        return c.record if c.solver != "scipy" and model.code >= 0 else None
     if kind is FlatnessController:
-        c = ctrl
-        return comp.FlatnessRecord(
-            kp=float(c.kp), kd=float(c.kd), dt=float(c.dt), xi_min=float(c.xi_min),
-            xi=np.array([c.xi]), singular_events=np.zeros(1, dtype=np.int64),
-        )  # fmt: skip
+        return ctrl.record  # type: ignore[attr-defined]
     if kind is FeedforwardOnly:
         return comp.FeedforwardRecord(0)
     return None
@@ -156,10 +128,14 @@ def all_built_in(setup: Setup) -> bool:
     return f is not None and controller_record(setup.controller, model) is not None
 
 
-def controller_error(ctrl: object, code: float, figure: float) -> Exception:
-    """The exception a built-in controller's refused step stands for."""
-    rho = float(getattr(ctrl, "rho", math.nan))
-    return RiccatiInfeasible(rho, f"the control step was refused (code {int(code)})")
+def controller_error(ctrl: object, t: float, belief: Belief, ref: Any) -> Exception:
+    """The exception of a built-in controller's refused step: the controller's own, from
+    its own call on the same state (a refusal changes none of it)."""
+    try:
+        ctrl(t, belief, ref)  # type: ignore[operator]
+    except RiccatiInfeasible as exc:
+        return exc
+    return RuntimeError("the controller's kernel refused a step its own call decides")
 
 
 def filter_error(est: object, code: float, idx: np.ndarray) -> Exception:
