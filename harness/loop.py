@@ -223,11 +223,9 @@ class _Loop:
         setup.plant.backend = self.backend  # type: ignore[attr-defined]
         setup.plant.reset(x0, u0)
         setup.controller.reset(u0)
-        belief = None
         if setup.estimator is not None:
             P0 = np.eye(model.n) * scn.estimator.initial_std**2
-            b = setup.estimator.reset(x_ref0, P0)
-            belief = b if isinstance(b, Belief) else None
+            setup.estimator.reset(x_ref0, P0)
         self.run.u_prev[:] = u0
         self.filt = records.filter_record(setup.estimator)
         self.ctrl = records.controller_record(setup.controller, model)
@@ -329,9 +327,10 @@ class _Loop:
         """Every step stage by stage, a plugin's Python between the stage kernels."""
         run_ = self.run
         stage = _Stages(self.backend)
-        p, s, f, c, log = self.setup.plant.record, self.sensors, self.filt, self.ctrl, self.log  # type: ignore[attr-defined]
+        p = self.setup.plant.record  # type: ignore[attr-defined]
+        s, f, c, log = self.sensors, self.filt, self.ctrl, self.log
         stop, n, setup = self.stop, self.n_steps, self.setup
-        est, ctrl = setup.estimator, setup.controller
+        est = setup.estimator
         a = self.arrays
         for k in range(n + 1):
             t = k * self.dt

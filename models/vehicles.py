@@ -13,7 +13,17 @@ from unimoto.models import motorcycle, unicycle
 from unimoto.models.base import CAR, MOTORCYCLE, N_PRM, UNICYCLE, FloatArray, Model
 from unimoto.models.kernel import kernel
 
-__all__ = ["CAR", "MOTORCYCLE", "N_PRM", "UNICYCLE", "angle_flags", "encode", "f", "jacobians", "wrap"]
+__all__ = [
+    "CAR",
+    "MOTORCYCLE",
+    "N_PRM",
+    "UNICYCLE",
+    "angle_flags",
+    "encode",
+    "f",
+    "jacobians",
+    "wrap",
+]
 
 
 @kernel

@@ -83,7 +83,9 @@ def test_input_gain_is_affine_part() -> None:
     for x, u in _random_points(5, seed=5):
         w = rng.normal(size=2)
         # f is affine in u: f(x, u + w) - f(x, u) = G(x) w.
-        np.testing.assert_allclose(f(x, u + w, P.vector()) - f(x, u, P.vector()), input_gain(x, P.vector()) @ w, atol=1e-12)
+        np.testing.assert_allclose(
+            f(x, u + w, P.vector()) - f(x, u, P.vector()), input_gain(x, P.vector()) @ w, atol=1e-12
+        )
 
 
 @pytest.mark.parametrize("sigma", [0.01, 0.05, 0.2, 0.7, 2.5])
@@ -162,8 +164,12 @@ def test_model_terms_rows_and_affine_form(params: MotorcycleParams) -> None:
         assert xd[2] == pytest.approx(x6 * sigma, rel=1e-13, abs=1e-13)
         assert xd[4] == pytest.approx(phi_ddot, rel=1e-12, abs=1e-12)
         w = rng.normal(size=2)
-        np.testing.assert_allclose(f(x, u + w, pp.vector()) - xd, input_gain(x, pp.vector()) @ w, atol=1e-12)
-        np.testing.assert_allclose(xd, drift(x, pp.vector()) + input_gain(x, pp.vector()) @ u, atol=1e-12)
+        np.testing.assert_allclose(
+            f(x, u + w, pp.vector()) - xd, input_gain(x, pp.vector()) @ w, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            xd, drift(x, pp.vector()) + input_gain(x, pp.vector()) @ u, atol=1e-12
+        )
 
 
 @pytest.mark.parametrize("sigma", [0.05, 0.2, 0.7])

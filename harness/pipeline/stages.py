@@ -63,9 +63,9 @@ class Run(NamedTuple):
     code, prm: the paper model (models/vehicles.py); dt: the control period [s]; bound: the
     position error that counts as diverged [m]; C_obs (k x n): the measured rows of I (the
     observability test's C); obs_counts (n + 2,): the steps each state was unobservable,
-    the smallest rank seen and the steps tested; u_prev (m,): the last input (the operating point of the
-    observability test); u_noise (n_steps x m): the input noise, noisy: whether there is
-    any; spent (4,): seconds in the plant, estimator, observability and controller stages;
+    the smallest rank seen and the steps tested; u_prev (m,): the last input (the
+    operating point of the observability test); u_noise (n_steps x m): the input noise,
+    noisy: whether there is any; spent (4,): seconds in the plant, estimator, observability and controller stages;
     ts (2,) int64: the clock's scratch timespec.
     """
 

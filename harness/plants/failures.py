@@ -14,9 +14,9 @@ TOUCHED = 5  # figure: the geom (not a tyre) that touched the ground
 INPUT_NOT_FINITE = 6  # the plant was given a non-finite input
 
 
-def plant_failure(code: int, figure: float, *, geom_name: str = "", max_tilt: float = 0.5) -> (
-    PlantFailure | None
-):
+def plant_failure(
+    code: int, figure: float, *, geom_name: str = "", max_tilt: float = 0.5
+) -> PlantFailure | None:
     """The PlantFailure of a kernel's (code, figure); None for OK.
 
     geom_name: the name of the geom a TOUCHED figure indexes (the plant looks it up).

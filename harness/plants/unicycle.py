@@ -187,7 +187,8 @@ def unicycle_failure(p: UnicycleRecord, geoms: np.ndarray) -> tuple[int, float]:
 @kernel
 def unicycle_advance(p: UnicycleRecord, u: FloatArray, duration: float) -> None:
     """Drive the wheel servos towards the speeds of u = (v [m/s], omega [rad/s]) for
-    `duration` [s] of physics steps: the commands rate-limited by max_step a step, mj_step, the heading
+    `duration` [s] of physics steps: the commands rate-limited by max_step a step, mj_step,
+    the heading
     unwrapped after each stretch; then whether a wheel is at a limit (still rate-limited, or
     at its force or control range). A non-finite input latches `bad_input` and steps nothing.
     """
@@ -444,6 +445,7 @@ STATE = entry(unicycle_state)
 FAILURE = entry(unicycle_failure)
 POSES = entry(unicycle_poses)
 MEASURED_INPUT = entry(unicycle_measured_input)
+
 
 @kernel
 def unicycle_at_limit(p: UnicycleRecord, out: np.ndarray) -> bool:

@@ -34,8 +34,8 @@ class MotorcycleRecord(NamedTuple):
     dof_root: the free joint's first dof; steer_qpos: the steering hinge's qpos address;
     rear_dof: the rear wheel hinge's dof; steer_dof: the steering hinge's dof;
     act (3,): the drive, steering-position and steering-rate actuators; radius, half_width
-    [m]: the rear tyre's; sink [m]: its static penetration; dt [s]: MuJoCo's physics step; timestep [s]: the
-    plant's (steps per advance = duration / timestep);
+    [m]: the rear tyre's; sink [m]: its static penetration; dt [s]: MuJoCo's physics step;
+    timestep [s]: the plant's (steps per advance = duration / timestep);
     roll_limit [rad]; bounds (4 x 3): the actuators' force_lo, force_hi, ctrl_lo, ctrl_hi.
     State: sp (3,) = the speed set-point v_sp [m/s], the steering set-point delta_sp [rad]
     and the rolling radius [m] of the last advance; saturated (3,): each actuator at a limit
@@ -130,7 +130,8 @@ def motorcycle_failure(p: MotorcycleRecord, geoms: np.ndarray) -> tuple[int, flo
 @kernel
 def motorcycle_advance(p: MotorcycleRecord, u: FloatArray, duration: float) -> None:
     """Hold u = (v_dot [m/s^2], delta_dot [rad/s]) for `duration` [s] of physics steps,
-    integrating the set-points: the speed set-point becomes the rear wheel's rate set-point through the
+    integrating the set-points: the speed set-point becomes the rear wheel's rate set-point
+    through the
     rolling radius at the lean of the start of the call; then mj_kinematics (mj_step leaves
     xpos / xmat at its last step's start) and the actuators' limits."""
     v_dot, delta_dot = u[0], u[1]
