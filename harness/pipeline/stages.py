@@ -65,8 +65,8 @@ class Run(NamedTuple):
     observability test's C); obs_counts (n + 2,): the steps each state was unobservable,
     the smallest rank seen and the steps tested; u_prev (m,): the last input (the
     operating point of the observability test); u_noise (n_steps x m): the input noise,
-    noisy: whether there is any; spent (4,): seconds in the plant, estimator, observability and controller stages;
-    ts (2,) int64: the clock's scratch timespec.
+    noisy: whether there is any; spent (4,): seconds in the plant, estimator,
+    observability and controller stages; ts (2,) int64: the clock's scratch timespec.
     """
 
     code: int
