@@ -78,9 +78,10 @@ def external(symbol: str, addr: int, n: int) -> Callable[..., None]:
     scope: dict[str, Any] = {"cfunc": cfunc, "compiled": compiled}
     exec(f"def call({args}):\n    cfunc({args})\n", scope)  # noqa: S102  (fixed arity)
     exec(f"def impl({args}):\n    compiled({args})\n", scope)  # noqa: S102
-    call, impl = scope["call"], scope["impl"]
+    exec(f"def typing({args}):\n    return impl\n", scope)  # noqa: S102
+    call = scope["call"]
     call.__name__ = call.__qualname__ = symbol
-    overload(call)(lambda *a: impl)
+    overload(call)(scope["typing"])
     return call  # type: ignore[no-any-return]
 
 
