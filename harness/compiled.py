@@ -217,11 +217,15 @@ def twin(obj: object) -> object | None:
     from unimoto.controllers.hinf import HinfController, LqrController
     from unimoto.estimators.compiled.ekf import CompiledEKF
     from unimoto.estimators.compiled.hinf_kf import CompiledHInfinityKF
+    from unimoto.estimators.dkf import DerivativeFreeKF
     from unimoto.estimators.ekf import EKF
     from unimoto.estimators.hinf_kf import HInfinityKF
+    from unimoto.estimators.ukf import UKF
     from unimoto.models.vehicles import encode
 
     kind = type(obj)  # exact classes only: a subclass may change what a step does
+    if kind in (DerivativeFreeKF, UKF):  # written as kernels: the object runs them itself
+        return obj if getattr(obj, "backend", None) == "compiled" else None
     table: dict[type, type] = {
         HinfController: CompiledHinfController,
         LqrController: CompiledLqrController,

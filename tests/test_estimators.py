@@ -21,17 +21,30 @@ import pytest
 from unimoto.estimators.base import Estimator
 from unimoto.estimators.dkf import (
     DerivativeFreeKF,
+    brunovsky_matrices,
     check_channels,
     flat_to_pose,
     fuse_heading,
+    kf_predict,
+    kf_update,
     velocity_heading,
 )
-from unimoto.estimators.ekf import EKF, ekf_predict, ekf_update, process_noise
+from unimoto.estimators.ekf import (
+    EKF,
+    ekf_predict,
+    ekf_update,
+    process_noise,
+    propagate,
+    residual,
+    wrap_states,
+)
 from unimoto.estimators.hinf_kf import HInfinityKF
 from unimoto.estimators.ukf import UKF, angle_aware_mean
 from unimoto.harness.plants.model import ModelPlant
 from unimoto.models.base import FloatArray, Model, wrap_angle
+from unimoto.models.belief import Belief
 from unimoto.models.errors import EstimatorError
+from unimoto.models.motorcycle import motorcycle_model
 from unimoto.models.unicycle import unicycle_model
 
 DT = 0.01  # filter / sensor period [s]
@@ -371,3 +384,197 @@ def test_roll_is_lost_without_a_gyro() -> None:
         ekf.predict(us[k], DT)
     assert b.P[3, 3] > 10.0  # measured 163 rad^2 (started at 0.01)
     assert abs(b.x[3] - xs[-1][3]) > 0.1  # measured 1.8 rad
+
+
+# ---------------------------------------------------------------- one source: backends, oracles
+# The DKF and the UKF are kernels (estimators/dkf.py, ukf.py): run as written (interpreted)
+# and compiled they must give the same bits; filterpy's filters are their oracles.
+
+MOTO_KERNELS = motorcycle_model()  # the built-in motorcycle: its kernels propagate the UKF
+
+
+def _steps(est: Estimator, n: int, x0: FloatArray, P0: FloatArray, steps: int) -> list[Belief]:
+    """Beliefs of a seeded update/predict sequence whose measured channels vary (two, three
+    with an angle, one, none), starting with the heading near +pi so that it wraps."""
+    rng = np.random.default_rng(11)
+    idx_cycle = [np.array([0, 1]), np.array([2, 0, 1]), np.array([1]), np.zeros(0, dtype=int)]
+    out = [est.reset(x0, P0)]
+    for k in range(steps):
+        idx = idx_cycle[k % 4]
+        if isinstance(est, DerivativeFreeKF):
+            idx = idx[idx < 2]
+        z = x0[idx] + 0.05 * rng.standard_normal(len(idx))
+        out.append(est.update(z, idx))
+        if n == 3:
+            u = np.array([1.0, 0.5]) + 0.1 * rng.standard_normal(2)  # (v, omega)
+        else:
+            u = 0.05 * rng.standard_normal(2)  # (v_dot, delta_dot)
+        out.append(est.predict(u, DT))
+    return out
+
+
+KERNEL_FILTERS: dict[str, Callable[[str], tuple[Estimator, int]]] = {
+    "dkf": lambda b: (DerivativeFreeKF(model=UNI, meas_std=MEAS_STD, backend=b), 3),  # type: ignore[arg-type]
+    "ukf": lambda b: (UKF(model=UNI, meas_std=MEAS_STD, backend=b), 3),  # type: ignore[arg-type]
+    "ukf_motorcycle": lambda b: (
+        UKF(model=MOTO_KERNELS, meas_std=np.full(7, 0.05), process_var=1e-3, backend=b),  # type: ignore[arg-type]
+        7,
+    ),
+    "ukf_python_model": lambda b: (
+        UKF(model=MOTO, meas_std=np.full(7, 0.05), process_var=1e-3, backend=b),  # type: ignore[arg-type]
+        7,
+    ),
+}
+
+
+def _start(n: int) -> tuple[FloatArray, FloatArray]:
+    if n == 3:
+        return np.array([0.1, -0.2, np.pi - 0.02]), np.diag([0.01, 0.02, 0.03])
+    return np.array([0.0, 0.0, 3.1, 0.02, 0.0, 4.0, 0.0]), np.diag([0.01] * 5 + [0.1, 0.01])
+
+
+@pytest.mark.parametrize("name", sorted(KERNEL_FILTERS))
+def test_kernel_filters_equal_on_both_backends(name: str) -> None:
+    """compiled == interpreted, bit for bit: every belief (x, P, velocity) of 300 steps."""
+    beliefs = {}
+    for backend in ("compiled", "interpreted"):
+        est, n = KERNEL_FILTERS[name](backend)
+        beliefs[backend] = _steps(est, n, *_start(n), steps=300)
+    wrapped = 0
+    for a, b in zip(beliefs["compiled"], beliefs["interpreted"], strict=True):
+        np.testing.assert_array_equal(a.x, b.x)
+        np.testing.assert_array_equal(a.P, b.P)
+        assert (a.velocity is None) == (b.velocity is None)
+        if a.velocity is not None:
+            np.testing.assert_array_equal(a.velocity, b.velocity)
+        wrapped += int(a.x[2] < 0.0)
+    assert wrapped > 0  # the heading did cross +-pi
+
+
+def _filterpy_ukf(model: Model, meas_std: FloatArray, process_var: float) -> Callable[..., object]:
+    """filterpy's UnscentedKalmanFilter set up as the UKF's equations say (Merwe points
+    alpha 1, beta 2, kappa 0; angle-aware mean, wrapped residuals and sum), as steps
+    (reset, update, predict) returning beliefs: the oracle."""
+    from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+    n = model.n
+    mask = np.zeros(n, dtype=bool)
+    mask[list(model.angle_states)] = True
+
+    def mean(s: FloatArray, w: FloatArray, m: np.ndarray) -> FloatArray:
+        s = np.atleast_2d(s)
+        out = w @ s
+        if np.any(m):
+            a = s[:, m]
+            out[m] = np.arctan2(w @ np.sin(a), w @ np.cos(a))
+        return out
+
+    pts = MerweScaledSigmaPoints(n, 1.0, 2.0, 0.0, subtract=lambda a, b: residual(a, b, mask))
+    f = UnscentedKalmanFilter(
+        dim_x=n,
+        dim_z=n,
+        dt=DT,
+        hx=lambda x: x,
+        fx=lambda x, dt, u: propagate(model, x, u, dt, max_step=0.01),
+        points=pts,
+        x_mean_fn=lambda s, w: wrap_states(mean(s, w, mask), mask),
+        residual_x=lambda a, b: residual(a, b, mask),
+    )
+    f.state_add = lambda x, dx: wrap_states(np.asarray(x) + dx, mask)
+
+    def step(kind: str, *args: FloatArray) -> Belief:
+        if kind == "reset":
+            f.x, f.P = wrap_states(args[0], mask), np.array(args[1])
+        elif kind == "predict":
+            f.Q = process_noise(process_var, n, DT)
+            f.predict(dt=DT, u=args[0])
+        elif len(args[1]):
+            i = args[1]
+            zm = mask[i]
+            f.residual_z = lambda a, b: residual(a, b, zm)
+            f.z_mean = lambda s, w: mean(s, w, zm)
+            f.sigmas_f = pts.sigma_points(f.x, f.P)
+            f.update(args[0], R=np.diag(meas_std[i] ** 2), hx=lambda x: np.asarray(x)[i])
+        return Belief(np.array(f.x), np.array(f.P))
+
+    return step
+
+
+class _Oracle:
+    """The Estimator protocol over `_filterpy_ukf`'s steps."""
+
+    def __init__(self, step: Callable[..., Belief]) -> None:
+        self.step = step
+
+    def reset(self, x0: FloatArray, P0: FloatArray) -> Belief:
+        return self.step("reset", x0, P0)
+
+    def predict(self, u: FloatArray, dt: float) -> Belief:
+        return self.step("predict", np.asarray(u, dtype=np.float64))
+
+    def update(self, z: FloatArray, idx: FloatArray) -> Belief:
+        return self.step("update", np.asarray(z, dtype=np.float64), np.asarray(idx, dtype=int))
+
+
+@pytest.mark.parametrize("name", ["ukf", "ukf_motorcycle", "ukf_python_model"])
+@pytest.mark.parametrize("backend", ["compiled", "interpreted"])
+def test_ukf_equals_filterpy(name: str, backend: str) -> None:
+    """The UKF's kernels against filterpy's UnscentedKalmanFilter over 300 seeded steps
+    (measured: equal bit for bit on both backends; 1e-12 allowed for other BLAS builds)."""
+    est, n = KERNEL_FILTERS[name](backend)
+    model = {"ukf": UNI, "ukf_motorcycle": MOTO_KERNELS, "ukf_python_model": MOTO}[name]
+    std = MEAS_STD if n == 3 else np.full(7, 0.05)
+    oracle = _Oracle(_filterpy_ukf(model, std, 0.1 if n == 3 else 1e-3))  # type: ignore[arg-type]
+    ours = _steps(est, n, *_start(n), steps=300)
+    theirs = _steps(oracle, n, *_start(n), steps=300)  # type: ignore[arg-type]
+    for a, b in zip(ours, theirs, strict=True):
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.P, b.P, rtol=0, atol=1e-12)
+
+
+def test_dkf_kalman_steps_equal_filterpy() -> None:
+    """kf_predict / kf_update (the DKF's Brunovsky filter) against filterpy's KalmanFilter,
+    with the DKF's F, B, Q and H over 400 seeded steps (measured: equal bit for bit)."""
+    from filterpy.kalman import KalmanFilter
+
+    rng = np.random.default_rng(5)
+    kf = KalmanFilter(dim_x=4, dim_z=2, dim_u=2)
+    z, P = np.array([0.1, 1.0, -0.2, 0.3]), np.diag([0.01, 0.02, 0.01, 0.03])
+    kf.x, kf.P = z.copy(), P.copy()
+    F, B, Q = brunovsky_matrices(DT, np.array([0.05, 0.02]))
+    for k in range(400):
+        a = rng.standard_normal(2)
+        kf.predict(u=a, B=B, F=F, Q=Q)
+        z, P = kf_predict(z, P, a, F, B, Q)
+        np.testing.assert_allclose(z, kf.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(P, kf.P, rtol=0, atol=1e-12)
+        rows = [0, 2] if k % 3 else [2]
+        H = np.eye(4)[rows]
+        R = np.diag(np.full(len(rows), 0.05**2))
+        y = z[rows] + 0.05 * rng.standard_normal(len(rows))
+        kf.update(y, R=R, H=H)
+        status, z, P = kf_update(z, P, y, R, H)
+        assert status == 0
+        np.testing.assert_allclose(z, kf.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(P, kf.P, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", ["compiled", "interpreted"])
+def test_kernel_filters_raise_as_before(backend: str) -> None:
+    """The status codes come back as the exceptions the filterpy filters raised."""
+    ukf = UKF(model=UNI, meas_std=[0.05, 0.0, 0.05], backend=backend)  # type: ignore[arg-type]
+    ukf.reset(np.zeros(3), np.eye(3) * 0.01)
+    with pytest.raises(EstimatorError, match=r"finite and > 0 for measured states: \['y'\]"):
+        ukf.update(np.zeros(2), np.array([0, 1]))
+    ukf.reset(np.zeros(3), np.diag([0.01, -0.01, 0.01]))  # not positive definite
+    with pytest.raises(np.linalg.LinAlgError, match="2-th leading minor"):
+        ukf.predict(np.array([1.0, 0.0]), DT)
+    ukf.reset(np.zeros(3), np.eye(3) * 0.01)
+    with pytest.raises(ValueError, match="infs or NaNs"):
+        ukf.predict(np.array([np.inf, 0.0]), DT)  # the predicted P is not finite
+    dkf = DerivativeFreeKF(model=UNI, meas_std=[0.05, np.nan, 0.1], backend=backend)  # type: ignore[arg-type]
+    dkf.reset(np.zeros(3), np.eye(3) * 0.01)
+    with pytest.raises(EstimatorError, match=r"measured states: \['y'\]"):
+        dkf.update(np.zeros(2), np.array([0, 1]))
+    with pytest.raises(EstimatorError, match="cannot measure theta"):
+        dkf.update(np.zeros(1), np.array([2]))
