@@ -172,7 +172,8 @@ def velocity_heading(vel: FloatArray, P_vel: FloatArray, direction: float) -> tu
     perp[0] = -vel[1]
     perp[1] = vel[0]
     theta_v = arctan2(direction * vel[1], direction * vel[0])
-    return theta_v, perp @ P_vel @ perp / (s2 * s2)
+    var_v: float = perp @ P_vel @ perp / (s2 * s2)  # type: ignore[assignment]
+    return theta_v, var_v
 
 
 @kernel
