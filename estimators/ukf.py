@@ -183,12 +183,23 @@ def sigma_points(rec: UkfRecord, x: FloatArray, P: FloatArray) -> tuple[int, Flo
 
 
 @kernel
+def weighted_sum(w: FloatArray, A: FloatArray) -> FloatArray:
+    """w @ A (k,) for w (N,), A (N x k), by the BLAS routine numpy's matmul takes for it:
+    ddot when A has one column, gemv otherwise (numba's @ would take gemv for both)."""
+    if A.shape[1] == 1:
+        out = np.empty(1)
+        out[0] = np.dot(w, np.ascontiguousarray(A[:, 0]))
+        return out
+    return w @ A
+
+
+@kernel
 def angle_aware_mean(sigmas: FloatArray, Wm: FloatArray, mask: np.ndarray) -> FloatArray:
     """Weighted mean (k,) of sigma points (2n + 1 x k) with weights Wm (2n + 1,).
 
     Columns flagged in mask (k,) are angles: their mean is atan2(sum Wm sin, sum Wm cos).
     """
-    mean = Wm @ sigmas
+    mean = weighted_sum(Wm, sigmas)
     na = 0
     for j in range(len(mask)):
         if mask[j]:
@@ -205,8 +216,8 @@ def angle_aware_mean(sigmas: FloatArray, Wm: FloatArray, mask: np.ndarray) -> Fl
             sin_t[c] = np.sin(sigmas[:, j])
             cos_t[c] = np.cos(sigmas[:, j])
             c += 1
-    s = Wm @ sin_t.T
-    co = Wm @ cos_t.T
+    s = weighted_sum(Wm, sin_t.T)
+    co = weighted_sum(Wm, cos_t.T)
     c = 0
     for j in range(len(mask)):
         if mask[j]:
