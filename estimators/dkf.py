@@ -478,9 +478,6 @@ class DerivativeFreeKF:
         self.record = record(
             self.q, self.meas_std, self.speed_min, self.heading_var, self.speed_std0
         )
-        self._reset = RESET.run(backend)
-        self._predict = PREDICT.run(backend)
-        self._update = UPDATE.run(backend)
         self._belief = self._make_belief(*pose(self.record))
 
     def _make_belief(self, x: FloatArray, P: FloatArray) -> Belief:
@@ -494,12 +491,12 @@ class DerivativeFreeKF:
     def reset(self, x0: FloatArray, P0: FloatArray) -> Belief:
         """Position from x0 (3,), P0 (3 x 3); the velocity is set by the first predict."""
         x, P = check_belief_init(x0, P0, 3)
-        self._belief = self._make_belief(*self._reset(self.record, x, P))
+        self._belief = self._make_belief(*RESET.run(self.backend)(self.record, x, P))
         return self._belief
 
     def predict(self, u: FloatArray, dt: float) -> Belief:
         uu = np.ascontiguousarray(u, dtype=np.float64)
-        status, x, P = self._predict(self.record, uu, float(dt))
+        status, x, P = PREDICT.run(self.backend)(self.record, uu, float(dt))
         if status != OK:
             self._raise(status, np.zeros(0, dtype=np.int64))
         self._belief = self._make_belief(x, P)
@@ -510,7 +507,7 @@ class DerivativeFreeKF:
         if i.size == 0:
             return self._belief
         i = i.astype(np.int64)
-        status, x, P = self._update(self.record, np.ascontiguousarray(zz), i)
+        status, x, P = UPDATE.run(self.backend)(self.record, np.ascontiguousarray(zz), i)
         if status != OK:
             self._raise(status, i)
         self._belief = self._make_belief(x, P)

@@ -422,11 +422,6 @@ class UKF:
         self.record = record(
             model, self.meas_std, self.process_var, self.max_step, alpha, beta, kappa
         )
-        self._reset = RESET.run(backend)
-        self._update = UPDATE.run(backend)
-        self._predict = PREDICT.run(backend)  # a model with kernels
-        self._draw = DRAW.run(backend)  # a model without: draw, propagate in Python, then
-        self._predict_from = PREDICT_FROM.run(backend)
 
     def _check(self, status: int, idx: np.ndarray) -> None:
         if status != OK:
@@ -434,20 +429,20 @@ class UKF:
 
     def reset(self, x0: FloatArray, P0: FloatArray) -> Belief:
         x, P = check_belief_init(x0, P0, self.model.n)
-        self._reset(self.record, x, np.ascontiguousarray(P))
+        RESET.run(self.backend)(self.record, x, np.ascontiguousarray(P))
         return self.belief
 
     def predict(self, u: FloatArray, dt: float) -> Belief:
         uu = np.ascontiguousarray(u, dtype=np.float64)
         rec, none = self.record, np.zeros(0, dtype=np.int64)
         if rec.code >= 0:
-            self._check(self._predict(rec, uu, float(dt)), none)
+            self._check(PREDICT.run(self.backend)(rec, uu, float(dt)), none)
             return self.belief
-        self._check(self._draw(rec), none)
+        self._check(DRAW.run(self.backend)(rec), none)
         sigmas_f = np.array(
             [propagate_model(self.model, s, uu, dt, max_step=self.max_step) for s in rec.sigmas]
         )
-        self._check(self._predict_from(rec, sigmas_f, float(dt)), none)
+        self._check(PREDICT_FROM.run(self.backend)(rec, sigmas_f, float(dt)), none)
         return self.belief
 
     def update(self, z: FloatArray, idx: FloatArray) -> Belief:
@@ -455,7 +450,7 @@ class UKF:
         if i.size == 0:
             return self.belief
         i = i.astype(np.int64)
-        self._check(self._update(self.record, np.ascontiguousarray(zz), i), i)
+        self._check(UPDATE.run(self.backend)(self.record, np.ascontiguousarray(zz), i), i)
         return self.belief
 
     @property

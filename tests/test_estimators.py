@@ -430,7 +430,9 @@ KERNEL_FILTERS: dict[str, Callable[[str], tuple[Estimator, int]]] = {
 def _start(n: int) -> tuple[FloatArray, FloatArray]:
     if n == 3:
         return np.array([0.1, -0.2, np.pi - 0.02]), np.diag([0.01, 0.02, 0.03])
-    return np.array([0.0, 0.0, 3.1, 0.02, 0.0, 4.0, 0.0]), np.diag([0.01] * 5 + [0.1, 0.01])
+    return np.array([0.0, 0.0, np.pi - 0.02, 0.02, 0.0, 4.0, 0.0]), np.diag(
+        [0.01] * 5 + [0.1, 0.01]
+    )
 
 
 @pytest.mark.parametrize("name", sorted(KERNEL_FILTERS))
