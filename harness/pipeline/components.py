@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 
 from unimoto.controllers import flatness, hinf
-from unimoto.estimators import ekf, hinf_kf
+from unimoto.estimators import dkf, ekf, hinf_kf, ukf
 from unimoto.harness.pipeline import codes
 from unimoto.harness.pipeline.log import Log
 from unimoto.models.base import FloatArray
@@ -104,6 +104,24 @@ def _paper_state_filter(record: type, module: object) -> None:
 
 _paper_state_filter(ekf.EkfRecord, ekf)
 _paper_state_filter(hinf_kf.HinfKfRecord, hinf_kf)
+_paper_state_filter(ukf.UkfRecord, ukf)
+
+# The derivative-free KF filters the flat outputs: its belief on the paper's state is
+# `dkf.pose`, and it carries the velocity (z2, z4) once started.
+filter_update.register(dkf.DkfRecord)(dkf.update)
+filter_predict.register(dkf.DkfRecord)(dkf.predict)
+
+
+@filter_belief.register(dkf.DkfRecord)
+def _dkf_belief(f: dkf.DkfRecord) -> tuple[FloatArray, FloatArray]:
+    return dkf.pose(f)
+
+
+@filter_velocity.register(dkf.DkfRecord)
+def _dkf_velocity(f: dkf.DkfRecord, out: FloatArray) -> bool:
+    if f.started[0]:
+        out[0], out[1] = f.z[1], f.z[3]
+    return bool(f.started[0])
 
 
 # ------------------------------------------------------------------ controllers

@@ -15,8 +15,10 @@ import numpy as np
 
 from unimoto.controllers.flatness import FlatnessController
 from unimoto.controllers.hinf import HinfController, LqrController
+from unimoto.estimators.dkf import DerivativeFreeKF
 from unimoto.estimators.ekf import EKF
 from unimoto.estimators.hinf_kf import HInfinityKF
+from unimoto.estimators.ukf import UKF
 from unimoto.harness.build import FeedforwardOnly, Setup
 from unimoto.harness.output.arrays import RunArrays
 from unimoto.harness.pipeline import components as comp
@@ -81,7 +83,7 @@ def sensors_record(
 
 
 # The built-in filters: their objects hold the records their kernels update.
-_FILTERS: tuple[type, ...] = (EKF, HInfinityKF)
+_FILTERS: tuple[type, ...] = (EKF, HInfinityKF, DerivativeFreeKF, UKF)
 
 
 def filter_record(est: object) -> Any:
