@@ -519,4 +519,5 @@ class DerivativeFreeKF:
 
     @property
     def belief(self) -> Belief:
-        return self._belief
+        """The belief of the record as it is now (the loop's stages update the record)."""
+        return self._make_belief(*pose(self.record))

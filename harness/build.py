@@ -20,7 +20,6 @@ from unimoto.harness.scenario import Scenario
 from unimoto.harness.sensors import Sensors
 from unimoto.models.base import FloatArray, Model, Reference
 from unimoto.models.belief import Belief
-from unimoto.models.kernel import Backend
 from unimoto.models.motorcycle import MotorcycleParams
 
 # Default diagonal of Q per vehicle, in the model's state order.
@@ -158,14 +157,6 @@ def build_controller(scn: Scenario, model: Model, *, source: str = "") -> Contro
     raise AssertionError(f"unhandled controller {cc.kind}")
 
 
-def _kernel_backend() -> Backend:
-    """The backend of the filters written as kernels (DKF, UKF): compiled on the compiled
-    path, interpreted on the reference path (UNIMOTO_COMPILED=0)."""
-    from unimoto.harness.compiled import enabled
-
-    return "compiled" if enabled() else "interpreted"
-
-
 def build_estimator(
     scn: Scenario, model: Model, sensors: Sensors, *, source: str = ""
 ) -> Estimator | None:
@@ -196,7 +187,6 @@ def build_estimator(
                 meas_std=meas_std,
                 measure=tuple(ch for ch in ec.measure if ch in model.state_names),
                 process_var=accel,
-                backend=_kernel_backend(),
             )
         case "hinf":
             from unimoto.estimators.hinf_kf import HInfinityKF
@@ -205,7 +195,7 @@ def build_estimator(
         case "ukf":
             from unimoto.estimators.ukf import UKF
 
-            return UKF(model=model, meas_std=meas_std, process_var=pv, backend=_kernel_backend())
+            return UKF(model=model, meas_std=meas_std, process_var=pv)
         case "plugin":
             from unimoto.harness.plugins import (
                 EstimatorContext,

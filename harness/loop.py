@@ -220,7 +220,9 @@ class _Loop:
         x0 = x_ref0.copy()
         for name, off in scn.initial_error.items():
             x0[model.index(name)] += off
-        setup.plant.backend = self.backend  # type: ignore[attr-defined]
+        for part in (setup.plant, setup.controller, setup.estimator):
+            if part is not None and hasattr(part, "backend") and records.is_built_in(part):
+                part.backend = self.backend  # type: ignore[union-attr]
         setup.plant.reset(x0, u0)
         setup.controller.reset(u0)
         if setup.estimator is not None:

@@ -121,6 +121,14 @@ def belief_record(belief: Belief, vel: FloatArray) -> Any:
     )  # fmt: skip
 
 
+def is_built_in(part: object) -> bool:
+    """Whether a plant, controller or estimator is one of the package's own (a plugin is
+    not: its backend is its own business)."""
+    return type(part).__module__.startswith("unimoto.") and not type(part).__module__.startswith(
+        "unimoto.harness.plugins"
+    )
+
+
 def all_built_in(setup: Setup) -> bool:
     """Whether every stage of the setup is built in (the step is one kernel call)."""
     model = setup.model
