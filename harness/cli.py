@@ -112,6 +112,7 @@ def cmd_suite(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         out_dir=_out_dir(args),
         progress=not _quiet(),
+        verbose=args.verbose,
     )
 
 
@@ -137,16 +138,29 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     from unimoto.harness import shipped
+    from unimoto.harness.batch.grid import cells_of, describe
+    from unimoto.harness.batch.sweep_file import read_sweep_file
     from unimoto.harness.scenario import load
 
     names = shipped.scenario_names()
-    width = max(len(n) for n in names) + 2
+    sweeps = shipped.sweep_names()
+    width = max(len(n) for n in names + sweeps) + 2
+    print("scenarios (unimoto run NAME):")
     for name in names:
         scn = load(shipped.scenario_path(name))  # type: ignore[arg-type]
         est = scn.estimator.kind if scn.estimator.kind != "none" else "true state"
         print(
-            f"{name.ljust(width)}{scn.vehicle} on {scn.plant.kind}, {scn.reference.path}, "
+            f"  {name.ljust(width)}{scn.vehicle} on {scn.plant.kind}, {scn.reference.path}, "
             f"{scn.controller.kind} on {est}, {scn.duration:g} s"
+        )
+    print("sweeps (unimoto sweep NAME; --grid KEY=V1,V2,... adds or replaces an axis):")
+    for name in sweeps:
+        sw = read_sweep_file(shipped.sweep_path(name))  # type: ignore[arg-type]
+        seeds = sw.seeds or 1
+        runs = len(cells_of(sw.axes)) * seeds
+        print(
+            f"  {name.ljust(width)}{describe(sw.axes) or 'no grid'}; "
+            f"{seeds} seed{'s' * (seeds != 1)}: {runs} runs"
         )
     return 0
 
@@ -258,19 +272,35 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--update", action="store_true", help="rewrite the baseline from these runs")
     s.add_argument("--jobs", type=_jobs, default=1, help="parallel worker processes (default 1)")
     s.add_argument("--out", default="runs/suite", help="output directory (default runs/suite/)")
+    s.add_argument(
+        "--verbose",
+        "-v",
+        action="store_true",
+        help="print every figure of every run (default: a summary and what moved)",
+    )
     s.set_defaults(func=cmd_suite)
 
     w = sub.add_parser("sweep", help="grid x seeds of one scenario")
-    w.add_argument("scenario", help="a scenario YAML file, or a shipped scenario's or sweep's name")
+    w.add_argument(
+        "scenario",
+        help="a sweep or scenario YAML file, or a shipped sweep's or scenario's name "
+        "(`unimoto list`)",
+    )
     w.add_argument(
         "--grid",
         action="append",
         default=[],
         metavar="KEY=V1,V2,...",
-        help="a dotted key and the values it takes; several grids make a cartesian product",
+        help="a dotted key and the values it takes, added to the file's `grid:` (or replacing "
+        "its axis of that key); the axes make a cartesian product",
     )
     w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=_SET_HELP)
-    w.add_argument("--seeds", type=int, default=1, help="seeds per cell: seed, seed+1, ...")
+    w.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        help="seeds per cell: seed, seed+1, ... (default: the file's `seeds:`, else 1)",
+    )
     w.add_argument("--jobs", type=_jobs, default=1, help="parallel worker processes (default 1)")
     w.add_argument(
         "--backend",
@@ -282,7 +312,7 @@ def make_parser() -> argparse.ArgumentParser:
     w.add_argument("--out", default="runs/sweep", help="output directory (default runs/sweep/)")
     w.set_defaults(func=cmd_sweep)
 
-    ls = sub.add_parser("list", help="the shipped scenarios, one line each")
+    ls = sub.add_parser("list", help="the shipped scenarios and sweeps, one line each")
     ls.set_defaults(func=cmd_list)
 
     i = sub.add_parser("inspect", help="describe a RUN.rrd or RUN.json")

@@ -54,6 +54,15 @@ def baseline_path() -> Path:
     return scenarios_dir() / BASELINE
 
 
+def sweep_names() -> list[str]:
+    """The names of the shipped sweeps (scenarios/sweeps/*.yaml stems), sorted."""
+    return sorted(
+        e.name.removesuffix(".yaml")
+        for e in (_scenarios_root() / "sweeps").iterdir()
+        if e.name.endswith(".yaml")
+    )
+
+
 def sweep_path(name: str) -> Path | None:
     """The path of the shipped sweep scenario `name` (scenarios/sweeps/NAME.yaml), or None."""
     entry = _scenarios_root() / "sweeps" / f"{name}.yaml"

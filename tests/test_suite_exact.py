@@ -54,7 +54,7 @@ def test_matching_fingerprint_makes_a_1e_6_change_a_regression() -> None:
         lines = findings(results(scale), base)
         assert len(lines) == 2 and all("compared exactly" in s for s in lines)
     assert findings(results(1 + 0.1 * EXACT_RTOL), base) == []
-    assert "matches" in fingerprint_lines(results(1.0), base)[0]
+    assert "every figure must match exactly" in fingerprint_lines(results(1.0), base)[0]
 
 
 def test_differing_fingerprint_falls_back_to_the_tolerances() -> None:
@@ -62,7 +62,14 @@ def test_differing_fingerprint_falls_back_to_the_tolerances() -> None:
     res = results(1 + 1e-6, numpy="0.0")
     assert findings(res, base) == []
     (line,) = fingerprint_lines(res, base)
-    assert "differs" in line and "numpy" in line and "'0.0'" in line
+    # in plain words: what differs, and what that means for the comparison
+    assert "recorded with other versions of numpy" in line and "0.0 here" in line, line
+    assert "compared with the tolerances" in line and "not exactly" in line, line
+    cpu = results(1.0)
+    cpu["circle"]["provenance"]["blas_kernel"] = "Haswell"
+    (line,) = fingerprint_lines(cpu, base)
+    assert "recorded on another CPU kind (blas_kernel differs)" in line, line
+    assert "'Haswell'" in fingerprint_lines(cpu, base, verbose=True)[1]
     # the tolerances still catch a real change
     assert findings(results(1.5, numpy="0.0"), base)
 
@@ -78,7 +85,7 @@ def test_a_baseline_without_fingerprint_is_compared_as_before() -> None:
     base = baseline()
     del base["fingerprint"]
     assert findings(results(1 + 1e-6), base) == []
-    assert "records none" in fingerprint_lines(results(1.0), base)[0]
+    assert "does not record" in fingerprint_lines(results(1.0), base)[0]
 
 
 def test_an_updated_baseline_records_the_fingerprint_and_the_hashes() -> None:

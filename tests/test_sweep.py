@@ -12,19 +12,8 @@ import numpy as np
 import pytest
 
 from tests.helpers import cli
-from unimoto.harness.batch.sweep import (
-    Cell,
-    Job,
-    aggregate,
-    cell_overrides,
-    format_table,
-    make_cells,
-    make_jobs,
-    parse_grid,
-    split_values,
-    sweep,
-    write_table,
-)
+from unimoto.harness.batch.grid import Cell, cell_overrides, make_cells, parse_grid, split_values
+from unimoto.harness.batch.sweep import Job, aggregate, format_table, make_jobs, sweep, write_table
 from unimoto.harness.scenario import parse_override
 from unimoto.models.errors import ScenarioError
 

@@ -58,22 +58,52 @@ def run_environment(results: dict[str, dict[str, Any]]) -> dict[str, Any] | None
     return None
 
 
-def fingerprint_lines(results: dict[str, dict[str, Any]], base: dict[str, Any]) -> list[str]:
-    """Lines saying whether the runs' fingerprint matches the baseline's, and if not, which
-    fields differ (with both values)."""
+# The fields that name the machine rather than the software.
+_CPU_FIELDS = ("platform", "numpy_simd", "blas_kernel")
+_TOLERANCES = "so figures are compared with the tolerances (rtol, atol), not exactly"
+
+
+def fingerprint_lines(
+    results: dict[str, dict[str, Any]], base: dict[str, Any], *, verbose: bool = False
+) -> list[str]:
+    """One line saying, in plain words, whether these runs were made with the software and
+    the CPU kind of the baseline, and so whether figures are compared exactly or with the
+    tolerances; `verbose` adds a line with both values of each field that differs."""
     env = run_environment(results)
     fp = base.get("fingerprint")
     if env is None:
-        return ["fingerprint: the runs carry none; tolerances apply"]
+        return [f"fingerprint: the runs record no software or CPU fingerprint, {_TOLERANCES}"]
     if not isinstance(fp, dict):
-        return ["fingerprint: the baseline records none; tolerances apply"]
+        return [
+            "fingerprint: the baseline does not record the software and CPU it was made "
+            f"with, {_TOLERANCES}"
+        ]
     diff = differing_fields(env, fp)
     if not diff:
-        return [f"fingerprint matches the baseline's: figures compared exactly (rtol {EXACT_RTOL})"]
-    detail = "; ".join(f"{k}: {fp.get(k)!r} -> {env.get(k)!r}" for k in diff)
-    return [
-        f"fingerprint differs from the baseline's in {', '.join(diff)}; tolerances apply ({detail})"
+        return [
+            "fingerprint: same software versions and CPU kind as the baseline, so results "
+            f"repeat bit for bit: every figure must match exactly (relative {EXACT_RTOL:g})"
+        ]
+    cpu = [k for k in diff if k in _CPU_FIELDS]
+    versions = [k for k in diff if k not in _CPU_FIELDS]
+    made = []
+    if cpu:
+        made.append(f"on another CPU kind ({', '.join(cpu)} differ{'s' * (len(cpu) == 1)})")
+    if versions:
+        made.append(
+            "with other versions of "
+            + ", ".join(f"{k} ({fp.get(k)} there, {env.get(k)} here)" for k in versions)
+        )
+    lines = [
+        f"fingerprint: the baseline was recorded {' and '.join(made)}; floating-point "
+        f"results may differ in the last digits there, {_TOLERANCES}"
     ]
+    if verbose:
+        lines.append(
+            "fingerprint fields: "
+            + "; ".join(f"{k}: {fp.get(k)!r} -> {env.get(k)!r}" for k in diff)
+        )
+    return lines
 
 
 def exact_scenarios(results: dict[str, dict[str, Any]], base: dict[str, Any]) -> set[str]:

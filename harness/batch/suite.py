@@ -33,24 +33,31 @@ from __future__ import annotations
 
 import json
 import math
+import signal
+import sys
 from collections.abc import Iterable
-from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from unimoto.harness.batch.workers import process_pool, worker_plants
+from unimoto.harness.batch import report
+from unimoto.harness.batch.attribution import named
+from unimoto.harness.batch.baseline import COMPARED, read_baseline
+from unimoto.harness.batch.exactness import (
+    ExactFinding,
+    changed_scenario_lines,
+    exact_findings,
+    fingerprint_lines,
+)
+from unimoto.harness.batch.workers import run_all, stop_on_signals, worker_count, worker_plants
+from unimoto.harness.loop import StopFlag
 from unimoto.harness.output.atomic import write_text_atomic
 from unimoto.harness.plants.cache import PlantCache
-from unimoto.models.errors import ScenarioError
+from unimoto.models.errors import ScenarioError, UnimotoError
 
 DEFAULT_RTOL = 0.10
 DEFAULT_ATOL = 1e-5
-# The figure groups held against the baseline (docs/metrics.md, "What the suite compares").
-COMPARED = ("rmse", "estimation_rmse", "path_rmse", "consistency", "attenuation")
-# Their prefixes in the printed table.
-_LABEL = {"rmse": "", "estimation_rmse": "est.", "path_rmse": "path.", "consistency": "cons.",
-          "attenuation": "att."}  # fmt: skip
+__all__ = ["COMPARED", "compare", "read_baseline", "run_suite", "updated_baseline"]
 
 
 def find_scenarios(paths: Iterable[Path]) -> list[Path]:
@@ -115,16 +122,20 @@ def refuse_update(results: dict[str, dict[str, Any]], baseline: Path) -> None:
         )
 
 
-def run_one(path: str, out_dir: str, plants: PlantCache | None = None) -> dict[str, Any]:
+def run_one(
+    path: str, out_dir: str, plants: PlantCache | None = None, stop: StopFlag | None = None
+) -> dict[str, Any]:
     """Run one scenario file (here, or in a worker process, which keeps its own plants);
-    never raises for a bad scenario."""
+    never raises for a bad scenario. Its warnings name it (harness/batch/attribution.py)."""
     from unimoto.harness.run import run
     from unimoto.harness.scenario import load
 
     try:
         scn = load(path)
         plants = plants if plants is not None else worker_plants()
-        return run(scenario=scn, out_dir=Path(out_dir), source=path, plants=plants).metrics
+        with named(scn.name or Path(path).stem):
+            out = run(scenario=scn, out_dir=Path(out_dir), source=path, plants=plants, stop=stop)
+        return out.metrics
     except ScenarioError as exc:
         return {"scenario": Path(path).stem, "status": "error", "message": str(exc)}
 
@@ -148,17 +159,13 @@ class Finding:
             return f"{self.scenario}: no baseline entry (run `unimoto suite --update`)"
         if self.kind == "ceiling":
             return (
-                f"{self.scenario}: rmse.{self.key} = {_num(self.value)} exceeds "
-                f"its ceiling {_num(self.limit)}"
+                f"{self.scenario}: rmse.{self.key} = {report.num(self.value)} exceeds "
+                f"its ceiling {report.num(self.limit)}"
             )
         return (
-            f"{self.scenario}: {self.kind}.{self.key} = {_num(self.value)} exceeds "
-            f"{_num(self.limit)} (baseline {_num(self.baseline)})"
+            f"{self.scenario}: {self.kind}.{self.key} = {report.num(self.value)} exceeds "
+            f"{report.num(self.limit)} (baseline {report.num(self.baseline)})"
         )
-
-
-def _num(v: Any) -> str:
-    return "-" if v is None else f"{v:.4e}" if isinstance(v, float) else str(v)
 
 
 def _tolerance(base: dict[str, Any], entry: dict[str, Any], state: str) -> tuple[float, float]:
@@ -252,49 +259,8 @@ def plugin_names(m: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def read_baseline(path: Path, *, required: bool) -> dict[str, Any]:
-    if not path.exists():
-        if required:
-            raise ScenarioError(f"{path}: baseline file not found (create it with --update)")
-        return {}
-    try:
-        tree = json.loads(path.read_text())
-    except ValueError as exc:
-        raise ScenarioError(f"{path}: not valid JSON ({exc})") from None
-    if not isinstance(tree, dict) or not isinstance(tree.get("scenarios", {}), dict):
-        raise ScenarioError(f"{path}: scenarios: expected a mapping of scenario names")
-    return tree
-
-
-def print_table(results: dict[str, dict[str, Any]], base: dict[str, Any]) -> None:
-    entries = base.get("scenarios", {})
-    rows = [("scenario", "status", "figure", "value", "baseline", "change")]
-    for name, m in sorted(results.items()):
-        entry = entries.get(name, {})
-        first = True
-        for kind in COMPARED:
-            for state, value in (m.get(kind) or {}).items():
-                ref = (entry.get(kind) or {}).get(state)
-                change = "-"
-                if ref and value is not None:
-                    change = f"{100.0 * (value - ref) / ref:+.1f}%"
-                label = f"{_LABEL.get(kind, kind + '.')}{state}"
-                rows.append(
-                    (
-                        name if first else "",
-                        str(m.get("status")) if first else "",
-                        label,
-                        _num(value),
-                        _num(ref),
-                        change,
-                    )
-                )
-                first = False
-        if first:
-            rows.append((name, str(m.get("status")), "-", "-", "-", str(m.get("message", ""))))
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    for r in rows:
-        print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
+def print_plugins(results: dict[str, dict[str, Any]]) -> None:
+    """A line per plugin of the runs: the method whose figures the baseline holds."""
     for name, m in sorted(results.items()):
         for role, rec in plugin_names(m).items():
             params = ", ".join(f"{k}={v}" for k, v in (rec.get("params") or {}).items())
@@ -310,7 +276,11 @@ def run_suite(
     jobs: int,
     out_dir: Path,
     progress: bool,
+    verbose: bool = False,
 ) -> int:
+    """The `suite` command: 0 no regression (or the baseline written), 1 a regression or a
+    baseline that could not be written, 128 + the signal when SIGINT or SIGTERM stopped it
+    (the runs in progress end `interrupted` with their files; nothing is compared)."""
     check_jobs(jobs)
     files = find_scenarios(paths)
     if not files:
@@ -322,7 +292,7 @@ def run_suite(
             {names[f]: {"status": "error", "message": e} for f, e in load_errors.items()},
             baseline,
         )
-    results: dict[str, dict[str, Any]] = {}
+    workers = worker_count(jobs, len(files))
     bar = None
     if progress:
         from tqdm import tqdm
@@ -330,29 +300,49 @@ def run_suite(
         tqdm.monitor_interval = 0  # no monitor thread: worker processes are forked
 
         bar = tqdm(total=len(files), unit="scenario", leave=False)
-    if jobs <= 1:
-        plants = PlantCache()
-        for f in files:
-            results[names[f]] = run_one(str(f), str(out_dir), plants)
-            if bar is not None:
-                bar.update(1)
-    else:
-        with process_pool(jobs) as pool:
-            futures = {pool.submit(run_one, str(f), str(out_dir)): f for f in files}
-            for fut in as_completed(futures):
-                results[names[futures[fut]]] = fut.result()
-                if bar is not None:
-                    bar.update(1)
-    if bar is not None:
-        bar.close()
-    print_table(results, base)
+    try:
+        with stop_on_signals() as stop:
+            calls = [(str(f), str(out_dir)) for f in files]
+            done = (lambda: bar.update(1)) if bar is not None else None
+            outs = run_all(run_one, calls, jobs=workers, stop=stop, done=done)
+    finally:
+        if bar is not None:
+            bar.close()
+    if stop.signum is not None:
+        made = sum(1 for r in outs if isinstance(r, dict) and r.get("status") != "interrupted")
+        print(
+            f"unimoto: suite interrupted by {signal.Signals(stop.signum).name}: {made} of "
+            f"{len(files)} scenarios finished (their files in {out_dir} are whole); nothing "
+            "compared, the baseline not written",
+            file=sys.stderr,
+        )
+        return 128 + stop.signum
+    results = {names[f]: _result(f, r) for f, r in zip(files, outs, strict=True)}
+    if verbose:
+        print("\n".join(report.full_table(results, base)))
     if update:
         refuse_update(results, baseline)
         new = updated_baseline(results, base)
-        write_text_atomic(baseline, json.dumps(new, indent=2, sort_keys=False) + "\n")
+        text = json.dumps(new, indent=2, sort_keys=False) + "\n"
+        try:
+            write_text_atomic(baseline, text)
+        except OSError as exc:  # a full disk: written to a temporary name, never in place
+            raise UnimotoError(
+                f"{baseline}: not updated, cannot write it ({exc.strerror or exc}); "
+                "the file is as it was"
+            ) from None
+        print(report.status_line(results))
+        print("\n".join(report.figure_lines(results, base, set())))
         print(f"baseline written: {baseline} ({len(results)} scenarios)")
         return 0
-    lines = [f.line() for f in compare(results, base)] + exact_lines(results, base)
+    findings = compare(results, base)
+    print(report.status_line(results))
+    exact = exact_lines(results, base, verbose=verbose)
+    lines = [f.line() for f in findings] + [f.line() for f in exact]
+    regressed = {(f.scenario, f.kind, f.key) for f in findings}
+    regressed |= {(f.scenario, f.group, f.key) for f in exact}
+    print("\n".join(report.figure_lines(results, base, regressed)))
+    print_plugins(results)
     for line in lines:
         print(f"REGRESSION {line}")
     print(
@@ -362,15 +352,22 @@ def run_suite(
     return 1 if lines else 0
 
 
-def exact_lines(results: dict[str, dict[str, Any]], base: dict[str, Any]) -> list[str]:
-    """Print whether the fingerprint matches the baseline's (and which fields differ) and
-    which scenarios changed; return the regressions of the exact comparison."""
-    from unimoto.harness.batch.exactness import (
-        changed_scenario_lines,
-        exact_findings,
-        fingerprint_lines,
-    )
+def _result(path: Path, out: Any) -> dict[str, Any]:
+    """A run's metrics, or an error record for a run whose worker died."""
+    if isinstance(out, dict):
+        return out
+    why = f"worker failed: {type(out).__name__}: {out}".splitlines()[0][:200]
+    return {"scenario": path.stem, "status": "error", "message": why}
 
-    for line in fingerprint_lines(results, base) + changed_scenario_lines(results, base):
+
+def exact_lines(
+    results: dict[str, dict[str, Any]], base: dict[str, Any], *, verbose: bool = False
+) -> list[ExactFinding]:
+    """Print how figures are compared (the fingerprint, in plain words) and which scenarios
+    changed since the baseline; return the regressions of the exact comparison."""
+    changed = changed_scenario_lines(results, base)
+    if not verbose:
+        changed = report.changed_scenarios(changed)
+    for line in fingerprint_lines(results, base, verbose=verbose) + changed:
         print(line)
-    return [f.line() for f in exact_findings(results, base, COMPARED)]
+    return exact_findings(results, base, COMPARED)

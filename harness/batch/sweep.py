@@ -1,12 +1,22 @@
-"""Sweeps: the cartesian product of grids times N seeds of one scenario.
+"""Sweeps: the cartesian product of a grid's axes times N seeds of one scenario.
+
+The grid is data: a sweep file's `grid:` key (harness/batch/sweep_file.py), with
+`--grid KEY=V1,V2,...` adding or replacing axes (harness/batch/grid.py). A sweep without
+any axis is refused. Once every cell has been validated, the number of runs (cells x
+seeds) is announced on stderr, before the first run; never more workers start than there
+are runs.
 
 Each run is a normal run (its own .json, .npz and .rrd under the sweep's folder).
 The result is a table, one row per grid cell: mean and standard deviation of
 each RMSE over the seeds whose run is ok, and the failure rate (runs whose status
 is not ok; a failed run's RMSE covers only the time before it stopped).
 It is printed, and written as CSV and JSON. A failing run is recorded and the
-sweep goes on. Results are sorted by cell and seed before aggregation, so the
-table does not depend on the backend or on the number of jobs.
+sweep goes on; a run that could not be made at all (status `error`: an exception such
+as a full disk, a worker that died) makes the command exit 1 after the table.
+Results are sorted by cell and seed before aggregation, so the table does not depend
+on the backend or on the number of jobs. SIGINT or SIGTERM stops the sweep
+(harness/batch/workers.py): the runs in progress end `interrupted` with their files,
+no table is written, and the exit code is 128 + the signal.
 
 Backends: `local` (a process pool; each worker keeps its compiled MuJoCo model
 between runs) and `ray` (Ray tasks on an existing cluster or a local one; the
@@ -18,32 +28,33 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
-import itertools
 import json
 import math
 import re
+import signal
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from unimoto.harness.batch.workers import process_pool, worker_plants
+from unimoto.harness.batch.grid import (
+    Cell,
+    cell_overrides,
+    cells_of,
+    command_line_axes,
+    merge_axes,
+    short,
+    yaml_text,
+)
+from unimoto.harness.batch.sweep_file import SweepFile, read_sweep_file
+from unimoto.harness.batch.workers import run_all, stop_on_signals, worker_count, worker_plants
+from unimoto.harness.loop import StopFlag
 from unimoto.harness.output.atomic import write_text_atomic
 from unimoto.harness.plants.cache import PlantCache
-from unimoto.models.errors import ScenarioError
-
-
-@dataclass(frozen=True)
-class Cell:
-    """One grid cell: the overrides that define it, in grid order."""
-
-    overrides: tuple[tuple[str, Any], ...]
-
-    @property
-    def label(self) -> str:
-        return ",".join(f"{k}={_short(v)}" for k, v in self.overrides) or "base"
+from unimoto.harness.scenario import Scenario
+from unimoto.models.errors import ScenarioError, UnimotoError
 
 
 @dataclass(frozen=True)
@@ -52,83 +63,6 @@ class Job:
     seed: int
     name: str
     overrides: tuple[str, ...]
-
-
-def _short(v: Any) -> str:
-    """A value as shown in labels and tables (not for parsing back)."""
-    return json.dumps(v, separators=(",", ":")) if isinstance(v, list | dict) else str(v)
-
-
-def _yaml_text(v: Any) -> str:
-    """A value as YAML text that reads back as the same value (an override's right side).
-
-    str() would not round-trip: the string 'on' would come back as a boolean and the
-    float 1e-05 as a string (PyYAML reads YAML 1.1, whose floats need a dot).
-    """
-    text = yaml.safe_dump(v, default_flow_style=True, width=10**9).strip()
-    return text.removesuffix("...").strip()
-
-
-# YAML 1.2 / JSON floats that PyYAML (YAML 1.1) reads as strings: 1e-5, 2E3.
-_FLOAT_12 = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)[eE][-+]?[0-9]+")
-# Keys the sweep sets per run itself: a grid over them would be overwritten.
-_RESERVED = {
-    "seed": "use --seeds N (and --set seed=S for the first seed)",
-    "name": "runs are named by the sweep",
-}
-
-
-def split_values(text: str) -> list[str]:
-    """Split 'a,b,[1,2],c' on the commas that are outside brackets."""
-    out, depth, cur = [], 0, ""
-    for ch in text:
-        if ch in "[{":
-            depth += 1
-        elif ch in "]}":
-            depth -= 1
-        if ch == "," and depth == 0:
-            out.append(cur)
-            cur = ""
-        else:
-            cur += ch
-    out.append(cur)
-    return [v.strip() for v in out if v.strip()]
-
-
-def parse_grid(text: str) -> tuple[str, list[Any]]:
-    """'plant.mass_scale=1.0,1.1' -> ('plant.mass_scale', [1.0, 1.1])."""
-    if "=" not in text:
-        raise ScenarioError(f"--grid {text!r}: expected KEY=V1,V2,...")
-    key, raw = text.split("=", 1)
-    key = key.strip()
-    values = []
-    for v in split_values(raw):
-        try:
-            value = yaml.safe_load(v)
-        except yaml.YAMLError:
-            raise ScenarioError(f"--grid {key}: value {v!r} is not valid YAML") from None
-        if isinstance(value, str) and _FLOAT_12.fullmatch(v):
-            value = float(v)
-        values.append(value)
-    if not key or not values:
-        raise ScenarioError(f"--grid {text!r}: needs a key and at least one value")
-    if key in _RESERVED:
-        raise ScenarioError(f"--grid {key}: not a grid key ({_RESERVED[key]})")
-    return key, values
-
-
-def make_cells(grids: list[str]) -> list[Cell]:
-    parsed = [parse_grid(g) for g in grids]
-    keys = [k for k, _ in parsed]
-    twice = sorted({k for k in keys if keys.count(k) > 1})
-    if twice:
-        raise ScenarioError(
-            f"--grid {twice[0]}: the key is given twice (give all values in one --grid)"
-        )
-    return [
-        Cell(tuple(zip(keys, combo, strict=True)))
-        for combo in itertools.product(*(vals for _, vals in parsed))
-    ]
 
 
 def _slug(text: str) -> str:
@@ -144,11 +78,6 @@ def _cell_slug(label: str) -> str:
     return f"{slug[:70]}-{hashlib.sha1(label.encode()).hexdigest()[:8]}"
 
 
-def cell_overrides(cell: Cell) -> tuple[str, ...]:
-    """The cell as --set overrides."""
-    return tuple(f"{k}={_yaml_text(v)}" for k, v in cell.overrides)
-
-
 def make_jobs(base_name: str, base_seed: int, cells: list[Cell], seeds: int) -> list[Job]:
     jobs = []
     base = _slug(base_name)[:60] or "run"
@@ -162,24 +91,37 @@ def make_jobs(base_name: str, base_seed: int, cells: list[Cell], seeds: int) -> 
                     ci,
                     seed,
                     name,
-                    (*cell_overrides(cell), f"seed={seed}", f"name={_yaml_text(name)}"),
+                    (*cell_overrides(cell), f"seed={seed}", f"name={yaml_text(name)}"),
                 )
             )
     return jobs
 
 
+def load_cell(raw: dict[str, Any], source: str, overrides: list[str]) -> Scenario:
+    """The scenario of a sweep file's tree with `overrides` (one-line ScenarioError)."""
+    from unimoto.harness.scenario import apply_overrides, validate
+
+    return validate(apply_overrides(raw, overrides), source=source)
+
+
 def run_job(
-    scenario: str, overrides: tuple[str, ...], out_dir: str, plants: PlantCache | None = None
+    raw: dict[str, Any],
+    source: str,
+    overrides: tuple[str, ...],
+    out_dir: str,
+    plants: PlantCache | None = None,
+    stop: StopFlag | None = None,
 ) -> dict[str, Any]:
     """One run of a sweep (here, or in a worker, which keeps its own plants); a failure of
     any kind is returned, not raised."""
     from unimoto.harness.run import run
-    from unimoto.harness.scenario import load
 
     try:
-        scn = load(scenario, list(overrides))
+        scn = load_cell(raw, source, list(overrides))
         plants = plants if plants is not None else worker_plants()
-        return run(scenario=scn, out_dir=Path(out_dir), source=scenario, plants=plants).metrics
+        return run(
+            scenario=scn, out_dir=Path(out_dir), source=source, plants=plants, stop=stop
+        ).metrics
     except Exception as exc:  # a cell that cannot run is a failed cell, not a failed sweep
         return {"status": "error", "message": f"{type(exc).__name__}: {exc}"}
 
@@ -242,30 +184,22 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _run_local(scenario: str, jobs: list[Job], out_dir: str, n: int, bar: Any) -> list[dict]:
-    results: list[dict[str, Any] | None] = [None] * len(jobs)
-    if n <= 1:
-        plants = PlantCache()
-        for i, j in enumerate(jobs):
-            results[i] = run_job(scenario, j.overrides, out_dir, plants)
-            if bar is not None:
-                bar.update(1)
-    else:
-        workers = min(n, len(jobs))
-        with process_pool(workers) as pool:
-            futs = {
-                pool.submit(run_job, scenario, j.overrides, out_dir): i for i, j in enumerate(jobs)
-            }
-            from concurrent.futures import as_completed
+def _run_local(
+    sweep_file: SweepFile, jobs: list[Job], out_dir: str, n: int, stop: StopFlag, bar: Any
+) -> list[dict[str, Any] | None]:
+    """The runs on `n` local processes, in job order; None for a run the stop prevented."""
+    calls = [(sweep_file.raw, str(sweep_file.path), j.overrides, out_dir) for j in jobs]
+    done = (lambda: bar.update(1)) if bar is not None else None
+    results = run_all(run_job, calls, jobs=n, stop=stop, done=done)
+    return [
+        {"status": "error", "message": _died(r)} if isinstance(r, BaseException) else r
+        for r in results
+    ]
 
-            for fut in as_completed(futs):
-                try:
-                    results[futs[fut]] = fut.result()
-                except Exception as exc:  # a worker that died (e.g. a crash in native code)
-                    results[futs[fut]] = {"status": "error", "message": _died(exc)}
-                if bar is not None:
-                    bar.update(1)
-    return [r if r is not None else {"status": "error"} for r in results]
+
+def plural(n: int, word: str, words: str | None = None) -> str:
+    """'1 run', '6 runs'."""
+    return f"{n} {word if n == 1 else words or word + 's'}"
 
 
 def _died(exc: BaseException) -> str:
@@ -273,8 +207,8 @@ def _died(exc: BaseException) -> str:
 
 
 def _run_ray(
-    scenario: str, jobs: list[Job], out_dir: str, n: int, address: str | None, bar: Any
-) -> list[dict]:
+    sweep_file: SweepFile, jobs: list[Job], out_dir: str, n: int, address: str | None, bar: Any
+) -> list[dict[str, Any] | None]:
     try:
         import ray
     except ImportError:
@@ -297,7 +231,8 @@ def _run_ray(
         started = True
     try:
         task = ray.remote(num_cpus=1)(run_job)
-        refs = [task.remote(scenario, j.overrides, out_dir) for j in jobs]
+        source = str(sweep_file.path)
+        refs = [task.remote(sweep_file.raw, source, j.overrides, out_dir) for j in jobs]
         index = {r: i for i, r in enumerate(refs)}
         results: list[dict[str, Any] | None] = [None] * len(jobs)
         pending = list(refs)
@@ -310,7 +245,7 @@ def _run_ray(
                     results[index[r]] = {"status": "error", "message": _died(exc)}
                 if bar is not None:
                     bar.update(1)
-        return [r if r is not None else {"status": "error"} for r in results]
+        return results
     finally:
         if started:
             ray.shutdown()
@@ -321,23 +256,38 @@ def sweep(
     scenario: Path,
     grids: list[str],
     overrides: list[str],
-    seeds: int,
+    seeds: int | None,
     jobs: int,
     backend: str,
     address: str | None,
     out_dir: Path,
     progress: bool = False,
-) -> tuple[list[dict[str, Any]], list[Job], list[dict[str, Any]]]:
-    """Run a sweep; returns (table rows, jobs, per-run metrics in job order)."""
-    from unimoto.harness.scenario import load
+    stop: StopFlag | None = None,
+) -> tuple[list[dict[str, Any]], list[Job], list[dict[str, Any] | None]]:
+    """Run a sweep; returns (table rows, jobs, per-run metrics in job order).
 
+    A run that `stop` prevented or interrupted before it ended is None in the metrics, and
+    the rows are then empty (no table of a sweep that did not finish).
+    """
+    stop = stop if stop is not None else StopFlag()
+    sweep_file = read_sweep_file(scenario)
+    seeds = seeds if seeds is not None else sweep_file.seeds or 1
     if seeds < 1:
         raise ScenarioError("--seeds must be at least 1")
-    base = load(scenario, overrides)  # validates the file and the --set overrides up front
-    cells = make_cells(grids)
+    axes = merge_axes(sweep_file.axes, command_line_axes(grids))
+    cells = cells_of(axes)
+    if not cells:
+        raise ScenarioError(
+            f"{scenario}: no grid: the file declares no `grid:` and no --grid was given "
+            "(e.g. --grid controller.rho=5,10,20)"
+        )
+    # validates the file and the --set overrides up front
+    base = load_cell(sweep_file.raw, str(scenario), overrides)
+    runs = len(cells) * seeds
+    workers = worker_count(jobs, runs)
     checked = PlantCache()
     for c in cells:  # validate every cell before running any
-        scn = load(scenario, [*overrides, *cell_overrides(c)])
+        scn = load_cell(sweep_file.raw, str(scenario), [*overrides, *cell_overrides(c)])
         if "plugin" in (scn.controller.kind, scn.estimator.kind):
             # A plugin is imported and built here too: a factory that does not import,
             # raises on this cell's params or does not conform stops the sweep (exit 2).
@@ -349,10 +299,22 @@ def sweep(
             except (ValueError, EstimatorError) as exc:
                 raise ScenarioError(f"{scenario}: {exc}") from None
     # Workers (a process pool, Ray workers) may not share this process's working directory.
-    scenario, out_dir = scenario.resolve(), out_dir.resolve()
+    sweep_file = SweepFile(scenario.resolve(), sweep_file.raw, axes, seeds)
+    out_dir = out_dir.resolve()
     job_list = make_jobs(base.name or scenario.stem, base.seed, cells, seeds)
     job_list = [Job(j.cell, j.seed, j.name, (*overrides, *j.overrides)) for j in job_list]
     out_dir.mkdir(parents=True, exist_ok=True)
+    where = (
+        f"{plural(workers, 'Ray task')} at a time"
+        if backend == "ray"
+        else plural(workers, "process", "processes")
+    )
+    print(
+        f"sweep {base.name or scenario.stem}: {plural(len(cells), 'cell')} x "
+        f"{plural(seeds, 'seed')} = {plural(runs, 'run')} on {where}",
+        file=sys.stderr,
+        flush=True,
+    )
     bar = None
     if progress:
         from tqdm import tqdm
@@ -362,13 +324,16 @@ def sweep(
         bar = tqdm(total=len(job_list), unit="run", leave=False)
     try:
         if backend == "ray":
-            results = _run_ray(str(scenario), job_list, str(out_dir), jobs, address, bar)
+            results = _run_ray(sweep_file, job_list, str(out_dir), workers, address, bar)
         else:
-            results = _run_local(str(scenario), job_list, str(out_dir), jobs, bar)
+            results = _run_local(sweep_file, job_list, str(out_dir), workers, stop, bar)
     finally:
         if bar is not None:
             bar.close()
-    return aggregate(cells, job_list, results), job_list, results
+    finished = [r for r in results if r is not None and r.get("status") != "interrupted"]
+    if stop.signum is not None or len(finished) < len(results):
+        return [], job_list, results
+    return aggregate(cells, job_list, finished), job_list, results
 
 
 def write_table(rows: list[dict[str, Any]], out_dir: Path, stem: str) -> tuple[Path, Path]:
@@ -381,10 +346,14 @@ def write_table(rows: list[dict[str, Any]], out_dir: Path, stem: str) -> tuple[P
     w = csv.DictWriter(buf, fieldnames=keys)
     w.writeheader()
     for r in rows:
-        w.writerow({k: _short(v) if isinstance(v, list | dict) else v for k, v in r.items()})
+        w.writerow({k: short(v) if isinstance(v, list | dict) else v for k, v in r.items()})
     csv_path, json_path = out_dir / f"{stem}.csv", out_dir / f"{stem}.json"
     for path, text in ((csv_path, buf.getvalue()), (json_path, json.dumps(rows, indent=2) + "\n")):
-        write_text_atomic(path, text)
+        try:
+            write_text_atomic(path, text)
+        except OSError as exc:  # a full disk: the file is not there, never half-written
+            why = exc.strerror or str(exc)
+            raise UnimotoError(f"{path}: the sweep's table not written: {why}") from None
     return csv_path, json_path
 
 
@@ -393,29 +362,51 @@ def run_sweep(
     scenario: Path,
     grids: list[str],
     overrides: list[str],
-    seeds: int,
+    seeds: int | None,
     jobs: int,
     backend: str,
     address: str | None,
     out_dir: Path,
     progress: bool,
 ) -> int:
-    rows, _, _ = sweep(
-        scenario=scenario,
-        grids=grids,
-        overrides=overrides,
-        seeds=seeds,
-        jobs=jobs,
-        backend=backend,
-        address=address,
-        out_dir=out_dir,
-        progress=progress,
-    )
+    """The `sweep` command: 0 when every run was made, 1 when some could not be (status
+    error), 128 + the signal when SIGINT or SIGTERM stopped it."""
+    with stop_on_signals() as stop:
+        rows, jobs_run, results = sweep(
+            scenario=scenario,
+            grids=grids,
+            overrides=overrides,
+            seeds=seeds,
+            jobs=jobs,
+            backend=backend,
+            address=address,
+            out_dir=out_dir,
+            progress=progress,
+            stop=stop,
+        )
+    if stop.signum is not None or not rows:
+        made = sum(1 for r in results if r is not None and r.get("status") != "interrupted")
+        name = signal.Signals(stop.signum).name if stop.signum is not None else "a signal"
+        print(
+            f"unimoto: sweep interrupted by {name}: {made} of {len(jobs_run)} runs finished "
+            f"(their files in {out_dir} are whole); no table written",
+            file=sys.stderr,
+        )
+        return 128 + (stop.signum or signal.SIGTERM)
     print(format_table(rows))
     for r in rows:
         if r.get("failures"):
-            label = ", ".join(f"{k}={_short(r[k])}" for k in list(r)[: list(r).index("runs")])
+            label = ", ".join(f"{k}={short(r[k])}" for k in list(r)[: list(r).index("runs")])
             print(f"failed in [{label or 'base'}]: {r['failures']}"[:400])
     csv_path, json_path = write_table(rows, out_dir, f"sweep_{scenario.stem}")
     print(f"table: {csv_path} and {json_path}")
+    errors = [r for r in results if r is not None and r.get("status") == "error"]
+    if errors:
+        first = (str(errors[0].get("message", "")).splitlines() or [""])[0][:200]
+        print(
+            f"unimoto: {len(errors)} of {len(results)} sweep runs could not be made "
+            f"(status error; first: {first})",
+            file=sys.stderr,
+        )
+        return 1
     return 0

@@ -6,8 +6,13 @@
 # keep the nominal (unloaded) model. Settings otherwise those of
 # scenarios/motorcycle_lane_change.yaml, under their own name.
 #
-# Run as (6 payloads x {filter, true state} x 3 seeds; the seeds differ in the sensor noise):
-#   unimoto sweep scenarios/sweeps/motorcycle_payload.yaml --grid plant.payload_kg=0,15,30,45,60,75 --grid estimator.kind=hinf,none --seeds 3 --jobs 2
+# Run as `unimoto sweep motorcycle_payload --jobs 2` (the shipped sweep, by name): 6 payloads
+# x {filter, true state} x 3 seeds = 36 runs; the seeds differ in the sensor noise.
+# --grid KEY=V1,V2,... replaces an axis below or adds one; --seeds N replaces seeds.
+grid:
+  plant.payload_kg: [0, 15, 30, 45, 60, 75]
+  estimator.kind: [hinf, none]
+seeds: 3
 name: motorcycle_payload
 vehicle: motorcycle
 duration: 30

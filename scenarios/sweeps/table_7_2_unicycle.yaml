@@ -8,8 +8,12 @@
 # and motor-torque ripple, ground unevenness and gusts that make the wheels deliver a
 # speed and a turn rate other than the commanded ones. The controller does not know it.
 #
-# Run as (3 seeds per path; mean and std of each RMSE over the seeds):
-#   unimoto sweep scenarios/sweeps/table_7_2_unicycle.yaml --grid reference.path=circle,eight --seeds 3 --jobs 2
+# Run as `unimoto sweep table_7_2_unicycle --jobs 2` (the shipped sweep, by name): 2 paths x
+# 3 seeds = 6 runs; mean and std of each RMSE over the seeds.
+# --grid KEY=V1,V2,... replaces an axis below or adds one; --seeds N replaces seeds.
+grid:
+  reference.path: [circle, eight]
+seeds: 3
 name: table_7_2_unicycle
 vehicle: unicycle
 duration: 40.0

@@ -5,8 +5,12 @@
 # the MuJoCo plant, H-infinity control on the H-infinity Kalman filter's estimate,
 # started on the reference), under its own name.
 #
-# Run as (7 masses x 3 seeds; the seeds differ in the sensor noise):
-#   unimoto sweep scenarios/sweeps/table_7_4_motorcycle_mass.yaml --grid plant.mass_scale=1.0,1.1,1.2,1.3,1.4,1.5,1.6 --seeds 3 --jobs 2
+# Run as `unimoto sweep table_7_4_motorcycle_mass --jobs 2` (the shipped sweep, by name):
+# 7 masses x 3 seeds = 21 runs; the seeds differ in the sensor noise.
+# --grid KEY=V1,V2,... replaces an axis below or adds one; --seeds N replaces seeds.
+grid:
+  plant.mass_scale: [1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.6]
+seeds: 3
 name: table_7_4_motorcycle_mass
 vehicle: motorcycle
 duration: 30
