@@ -92,7 +92,9 @@ def test_wheel_runs_a_shipped_scenario_from_a_folder_that_shadows_generic_names(
     assert str(env_dir) in where.stdout, where
     listed = unimoto("list")
     assert listed.returncode == 0, listed.stderr
-    assert len(listed.stdout.splitlines()) == len(list((ROOT / "scenarios").glob("*.yaml")))
+    names = {line.split()[0] for line in listed.stdout.splitlines() if line.startswith("  ")}
+    shipped = [*(ROOT / "scenarios").glob("*.yaml"), *(ROOT / "scenarios/sweeps").glob("*.yaml")]
+    assert names == {p.stem for p in shipped}
     ran = unimoto("run", "unicycle_circle", "--set", "duration=2")
     assert ran.returncode == 0, ran.stderr
     for suffix in (".json", ".rrd", ".npz"):

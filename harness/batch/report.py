@@ -2,11 +2,11 @@
 
 The summary says how many scenarios ran and with which statuses, whether the figures were
 compared exactly or with tolerances (the fingerprint, in plain words), and how many held
-figures stayed equal, moved less than SHOWN_RTOL or moved more. Only the last, and every
-regression, are listed (at most MAX_ROWS rows, the largest changes first); `--verbose`
-prints every figure of every run. A change is a percentage while the figure stays within
-a factor of ten of its baseline, else a factor ("3.1e+41x smaller"), so a baseline
-figure of 1.9e+43 against a run's 31 reads as what it is, not as "-100.0%".
+figures stayed equal, moved by less than SHOWN_RTOL (plus the atol) or moved more. Only the
+last, and every regression, are listed (at most MAX_ROWS rows, the largest changes
+first); `--verbose` prints every figure of every run. A change is a percentage while the
+figure stays within a factor of ten of its baseline, else a factor ("5.91e+41x smaller"),
+so a baseline figure of 1.9e+43 against a run's 31 reads as what it is, not as "-100.0%".
 """
 
 from __future__ import annotations
@@ -19,8 +19,10 @@ from typing import Any
 from unimoto.harness.batch.baseline import COMPARED
 from unimoto.harness.batch.exactness import EXACT_RTOL
 
-# A held figure that moved by more than this (relative to its baseline) is listed.
+# A held figure that moved by more than this (relative to its baseline) plus the
+# baseline's atol is listed.
 SHOWN_RTOL = 0.01
+DEFAULT_ATOL = 1e-5
 # At most this many figures are listed (regressions first, then the largest changes).
 MAX_ROWS = 20
 # Their prefixes in the printed table.
@@ -41,7 +43,7 @@ def change(value: float | None, ref: float | None) -> str:
     ratio = value / ref
     if ratio <= 0.0 or 0.1 <= ratio <= 10.0:
         return f"{100.0 * (ratio - 1.0):+.1f}%"
-    return f"{ratio:.2g}x larger" if ratio > 10.0 else f"{1.0 / ratio:.2g}x smaller"
+    return f"{ratio:.3g}x larger" if ratio > 10.0 else f"{1.0 / ratio:.3g}x smaller"
 
 
 def relative(value: float | None, ref: float | None) -> float:
@@ -121,19 +123,21 @@ def figure_lines(
     SHOWN_RTOL or regressed (`regressed`: their (scenario, group, key))."""
     lines: list[str] = []
     figs = figures(results, base)
-    shown = [
-        f
-        for f in figs
-        if (f.held and relative(f.value, f.baseline) > SHOWN_RTOL)
-        or (f.scenario, f.group, f.key) in regressed
-    ]
+    atol = float((base.get("tolerance") or {}).get("atol", DEFAULT_ATOL))
+
+    def moved(f: Figure) -> bool:  # by more than SHOWN_RTOL and more than the atol
+        if f.value is None or f.baseline is None:
+            return True
+        return abs(f.value - f.baseline) > SHOWN_RTOL * abs(f.baseline) + atol
+
+    shown = [f for f in figs if (f.held and moved(f)) or (f.scenario, f.group, f.key) in regressed]
     held = [f for f in figs if f.held]
     rest = [relative(f.value, f.baseline) for f in held if f not in shown]
     equal = sum(1 for r in rest if r <= EXACT_RTOL)
     loose = len(figs) - len(held)
     lines.append(
-        f"{len(held)} figures held: {equal} equal, {len(rest) - equal} moved less than "
-        f"{SHOWN_RTOL:.0%}, {len(shown)} moved more or regressed"
+        f"{len(held)} figures held: {equal} equal, {len(rest) - equal} moved by less than "
+        f"{SHOWN_RTOL:.0%} + atol, {len(shown)} moved more or regressed"
         + (" (below)" if shown else "")
         + (f"; {loose} not held (no baseline figure, or a status-only entry)" if loose else "")
     )
