@@ -213,3 +213,18 @@ def test_a_sweep_table_that_cannot_be_written_is_one_line_exit_1(
         f"unimoto: {out.resolve()}/sweep_small.csv: the sweep's table not written: "
         "No space left on device"
     )
+
+
+def test_a_cell_the_build_refuses_is_a_failed_cell_not_a_failed_sweep(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "small.yaml"
+    path.write_text(SMALL)
+    grid = "reference.waypoints=[[0,0],[0,0]],[[0,0],[3,1],[6,0]]"
+    argv = ["sweep", str(path), "--grid", grid, "--set", "reference.path=waypoints"]
+    argv += ["--set", "reference.waypoints=[[0,0],[3,1],[6,0]]"]
+    rc, stdout, err = _cli([*argv, "--out", str(tmp_path / "out")], capsys)
+    assert rc == 0, err
+    assert "repeats waypoints" in stdout  # the table's failure line
+    rows = json.loads((tmp_path / "out" / "sweep_small.json").read_text())
+    assert [r["statuses"] for r in rows] == ["error", "ok"]

@@ -11,8 +11,9 @@ The result is a table, one row per grid cell: mean and standard deviation of
 each RMSE over the seeds whose run is ok, and the failure rate (runs whose status
 is not ok; a failed run's RMSE covers only the time before it stopped).
 It is printed, and written as CSV and JSON. A failing run is recorded and the
-sweep goes on; a run that could not be made at all (status `error`: an exception such
-as a full disk, a worker that died) makes the command exit 1 after the table.
+sweep goes on (a cell whose settings the build refuses is a failed cell too); a run that
+could not be made at all (an exception such as a full disk, a worker that died) makes
+the command exit 1 after the table.
 Results are sorted by cell and seed before aggregation, so the table does not depend
 on the backend or on the number of jobs. SIGINT or SIGTERM stops the sweep
 (harness/batch/workers.py): the runs in progress end `interrupted` with their files,
@@ -55,6 +56,10 @@ from unimoto.harness.output.atomic import write_text_atomic
 from unimoto.harness.plants.cache import PlantCache
 from unimoto.harness.scenario import Scenario
 from unimoto.models.errors import ScenarioError, UnimotoError
+
+# The mark of a run that could not be made at all (an exception other than a refused
+# setting, a worker that died): the sweep then exits 1. A refused setting is a failed cell.
+FAULT = "fault"
 
 
 @dataclass(frozen=True)
@@ -122,8 +127,10 @@ def run_job(
         return run(
             scenario=scn, out_dir=Path(out_dir), source=source, plants=plants, stop=stop
         ).metrics
-    except Exception as exc:  # a cell that cannot run is a failed cell, not a failed sweep
-        return {"status": "error", "message": f"{type(exc).__name__}: {exc}"}
+    except ScenarioError as exc:  # settings the build refuses: a failed cell of the table
+        return {"status": "error", "message": f"ScenarioError: {exc}"}
+    except Exception as exc:  # the run could not be made (a full disk): the sweep fails too
+        return {"status": "error", "message": f"{type(exc).__name__}: {exc}", FAULT: True}
 
 
 def aggregate(
@@ -192,7 +199,7 @@ def _run_local(
     done = (lambda: bar.update(1)) if bar is not None else None
     results = run_all(run_job, calls, jobs=n, stop=stop, done=done)
     return [
-        {"status": "error", "message": _died(r)} if isinstance(r, BaseException) else r
+        {"status": "error", "message": _died(r), FAULT: True} if isinstance(r, BaseException) else r
         for r in results
     ]
 
@@ -242,7 +249,7 @@ def _run_ray(
                 try:
                     results[index[r]] = ray.get(r)
                 except Exception as exc:  # the task's worker died
-                    results[index[r]] = {"status": "error", "message": _died(exc)}
+                    results[index[r]] = {"status": "error", "message": _died(exc), FAULT: True}
                 if bar is not None:
                     bar.update(1)
         return results
@@ -400,7 +407,7 @@ def run_sweep(
             print(f"failed in [{label or 'base'}]: {r['failures']}"[:400])
     csv_path, json_path = write_table(rows, out_dir, f"sweep_{scenario.stem}")
     print(f"table: {csv_path} and {json_path}")
-    errors = [r for r in results if r is not None and r.get("status") == "error"]
+    errors = [r for r in results if r is not None and r.get(FAULT)]
     if errors:
         first = (str(errors[0].get("message", "")).splitlines() or [""])[0][:200]
         print(
