@@ -118,6 +118,7 @@ def cmd_suite(args: argparse.Namespace) -> int:
         out_dir=_out_dir(args),
         progress=not _quiet(),
         verbose=args.verbose,
+        backend=args.backend,
     )
 
 
@@ -134,6 +135,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         overrides=args.set,
         seeds=args.seeds,
         jobs=args.jobs,
+        pool=args.pool,
         backend=args.backend,
         address=args.address,
         out_dir=_out_dir(args),
@@ -289,6 +291,7 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--update", action="store_true", help="rewrite the baseline from these runs")
     s.add_argument("--jobs", type=_jobs, default=1, help="parallel worker processes (default 1)")
     s.add_argument("--out", default="runs/suite", help="output directory (default runs/suite/)")
+    _backend_option(s)
     s.add_argument(
         "--verbose",
         "-v",
@@ -320,11 +323,12 @@ def make_parser() -> argparse.ArgumentParser:
     )
     w.add_argument("--jobs", type=_jobs, default=1, help="parallel worker processes (default 1)")
     w.add_argument(
-        "--backend",
+        "--pool",
         choices=["local", "ray"],
         default="local",
         help="local process pool, or Ray tasks (the ray extra)",
     )
+    _backend_option(w)
     w.add_argument("--address", default=None, help="Ray cluster address (default: local Ray)")
     w.add_argument("--out", default="runs/sweep", help="output directory (default runs/sweep/)")
     w.set_defaults(func=cmd_sweep)

@@ -239,7 +239,7 @@ def test_sweep_on_the_process_pool_sweeps_plugin_params(user: Path) -> None:
 
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed")
 def test_sweep_on_ray_sweeps_plugin_params(user: Path) -> None:
-    rows_ray = _sweep(user, "--backend", "ray")
+    rows_ray = _sweep(user, "--pool", "ray")
     assert len(rows_ray) == 3
 
 

@@ -50,7 +50,7 @@ def _sweep(scenario: Path, out: Path, **kw: Any) -> tuple[list[dict], list[Job],
         overrides=[],
         seeds=SEEDS,
         jobs=1,
-        backend="local",
+        pool="local",
         address=None,
         out_dir=out,
     )
@@ -275,7 +275,7 @@ def quiet_ray(monkeypatch: pytest.MonkeyPatch) -> Any:
 def test_ray_backend_gives_the_local_rows(
     scenario: Path, local: tuple, quiet_ray: Any, tmp_path: Path
 ) -> None:
-    rows, jobs, results = _sweep(scenario, tmp_path, backend="ray", jobs=2)
+    rows, jobs, results = _sweep(scenario, tmp_path, pool="ray", jobs=2)
     assert not quiet_ray.is_initialized()  # the Ray it started is shut down
     assert rows == local[0]
     assert [r["status"] for r in results] == ["ok"] * len(jobs)

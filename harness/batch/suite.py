@@ -123,7 +123,11 @@ def refuse_update(results: dict[str, dict[str, Any]], baseline: Path) -> None:
 
 
 def run_one(
-    path: str, out_dir: str, plants: PlantCache | None = None, stop: StopFlag | None = None
+    path: str,
+    out_dir: str,
+    backend: str = "auto",
+    plants: PlantCache | None = None,
+    stop: StopFlag | None = None,
 ) -> dict[str, Any]:
     """Run one scenario file (here, or in a worker process, which keeps its own plants);
     never raises for a bad scenario. Its warnings name it (harness/batch/attribution.py)."""
@@ -134,7 +138,14 @@ def run_one(
         scn = load(path)
         plants = plants if plants is not None else worker_plants()
         with named(scn.name or Path(path).stem):
-            out = run(scenario=scn, out_dir=Path(out_dir), source=path, plants=plants, stop=stop)
+            out = run(
+                scenario=scn,
+                out_dir=Path(out_dir),
+                source=path,
+                plants=plants,
+                stop=stop,
+                backend=backend,  # type: ignore[arg-type]
+            )
         return out.metrics
     except ScenarioError as exc:
         return {"scenario": Path(path).stem, "status": "error", "message": str(exc)}
@@ -277,10 +288,12 @@ def run_suite(
     out_dir: Path,
     progress: bool,
     verbose: bool = False,
+    backend: str = "auto",
 ) -> int:
-    """The `suite` command: 0 no regression (or the baseline written), 1 a regression or a
-    baseline that could not be written, 128 + the signal when SIGINT or SIGTERM stopped it
-    (the runs in progress end `interrupted` with their files; nothing is compared)."""
+    """The `suite` command (backend: of every run, models/kernel.py): 0 no regression (or
+    the baseline written), 1 a regression or a baseline that could not be written,
+    128 + the signal when SIGINT or SIGTERM stopped it (the runs in progress end
+    `interrupted` with their files; nothing is compared)."""
     check_jobs(jobs)
     files = find_scenarios(paths)
     if not files:
@@ -302,7 +315,7 @@ def run_suite(
         bar = tqdm(total=len(files), unit="scenario", leave=False)
     try:
         with stop_on_signals() as stop:
-            calls = [(str(f), str(out_dir)) for f in files]
+            calls = [(str(f), str(out_dir), backend) for f in files]
             done = (lambda: bar.update(1)) if bar is not None else None
             outs = run_all(run_one, calls, jobs=workers, stop=stop, done=done)
     finally:

@@ -114,6 +114,7 @@ def run_job(
     source: str,
     overrides: tuple[str, ...],
     out_dir: str,
+    backend: str = "auto",
     plants: PlantCache | None = None,
     stop: StopFlag | None = None,
 ) -> dict[str, Any]:
@@ -125,7 +126,12 @@ def run_job(
         scn = load_cell(raw, source, list(overrides))
         plants = plants if plants is not None else worker_plants()
         return run(
-            scenario=scn, out_dir=Path(out_dir), source=source, plants=plants, stop=stop
+            scenario=scn,
+            out_dir=Path(out_dir),
+            source=source,
+            plants=plants,
+            stop=stop,
+            backend=backend,  # type: ignore[arg-type]
         ).metrics
     except ScenarioError as exc:  # settings the build refuses: a failed cell of the table
         return {"status": "error", "message": f"ScenarioError: {exc}"}
@@ -192,10 +198,16 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 
 
 def _run_local(
-    sweep_file: SweepFile, jobs: list[Job], out_dir: str, n: int, stop: StopFlag, bar: Any
+    sweep_file: SweepFile,
+    jobs: list[Job],
+    out_dir: str,
+    n: int,
+    stop: StopFlag,
+    bar: Any,
+    backend: str,
 ) -> list[dict[str, Any] | None]:
     """The runs on `n` local processes, in job order; None for a run the stop prevented."""
-    calls = [(sweep_file.raw, str(sweep_file.path), j.overrides, out_dir) for j in jobs]
+    calls = [(sweep_file.raw, str(sweep_file.path), j.overrides, out_dir, backend) for j in jobs]
     done = (lambda: bar.update(1)) if bar is not None else None
     results = run_all(run_job, calls, jobs=n, stop=stop, done=done)
     return [
@@ -214,13 +226,19 @@ def _died(exc: BaseException) -> str:
 
 
 def _run_ray(
-    sweep_file: SweepFile, jobs: list[Job], out_dir: str, n: int, address: str | None, bar: Any
+    sweep_file: SweepFile,
+    jobs: list[Job],
+    out_dir: str,
+    n: int,
+    address: str | None,
+    bar: Any,
+    backend: str,
 ) -> list[dict[str, Any] | None]:
     try:
         import ray
     except ImportError:
         raise ScenarioError(
-            "--backend ray: Ray is not installed (pip install 'unimoto[ray]')"
+            "--pool ray: Ray is not installed (pip install 'unimoto[ray]')"
         ) from None
     started = False
     if not ray.is_initialized():
@@ -239,7 +257,7 @@ def _run_ray(
     try:
         task = ray.remote(num_cpus=1)(run_job)
         source = str(sweep_file.path)
-        refs = [task.remote(sweep_file.raw, source, j.overrides, out_dir) for j in jobs]
+        refs = [task.remote(sweep_file.raw, source, j.overrides, out_dir, backend) for j in jobs]
         index = {r: i for i, r in enumerate(refs)}
         results: list[dict[str, Any] | None] = [None] * len(jobs)
         pending = list(refs)
@@ -265,7 +283,8 @@ def sweep(
     overrides: list[str],
     seeds: int | None,
     jobs: int,
-    backend: str,
+    pool: str,
+    backend: str = "auto",
     address: str | None,
     out_dir: Path,
     progress: bool = False,
@@ -313,7 +332,7 @@ def sweep(
     out_dir.mkdir(parents=True, exist_ok=True)
     where = (
         f"{plural(workers, 'Ray task')} at a time"
-        if backend == "ray"
+        if pool == "ray"
         else plural(workers, "process", "processes")
     )
     print(
@@ -330,10 +349,10 @@ def sweep(
 
         bar = tqdm(total=len(job_list), unit="run", leave=False)
     try:
-        if backend == "ray":
-            results = _run_ray(sweep_file, job_list, str(out_dir), workers, address, bar)
+        if pool == "ray":
+            results = _run_ray(sweep_file, job_list, str(out_dir), workers, address, bar, backend)
         else:
-            results = _run_local(sweep_file, job_list, str(out_dir), workers, stop, bar)
+            results = _run_local(sweep_file, job_list, str(out_dir), workers, stop, bar, backend)
     finally:
         if bar is not None:
             bar.close()
@@ -371,7 +390,8 @@ def run_sweep(
     overrides: list[str],
     seeds: int | None,
     jobs: int,
-    backend: str,
+    pool: str,
+    backend: str = "auto",
     address: str | None,
     out_dir: Path,
     progress: bool,
@@ -385,6 +405,7 @@ def run_sweep(
             overrides=overrides,
             seeds=seeds,
             jobs=jobs,
+            pool=pool,
             backend=backend,
             address=address,
             out_dir=out_dir,
