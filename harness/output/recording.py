@@ -38,8 +38,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rerun as rr
-import rerun.blueprint as rrb
 
 from unimoto.harness.output.arrays import (
     GeomVisual,
@@ -47,10 +45,13 @@ from unimoto.harness.output.arrays import (
     on_reference_branch,
     tracking_errors,
 )
-from unimoto.harness.output.atomic import write_atomic
+from unimoto.harness.output.recording_file import STALL_S, write_whole
+from unimoto.harness.output.rerun_sdk import rr, rrb
 from unimoto.models.base import FloatArray
 
 TIMELINE = "sim_time"
+# [s] the longest the final flush of a recording may take before it counts as failed.
+FLUSH_TIMEOUT_S = 120.0
 
 # Colours of the seed's figures (7.31-7.32): reference red, true blue, estimate green.
 RED = (220, 40, 40, 255)
@@ -583,7 +584,8 @@ def _write(
                 ),
                 static=True,
             )
-        rec.flush()
+        # Bounded (the SDK's default is 1e38 s); recording_file.py bounds the rest.
+        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
     finally:
         rec.disconnect()  # writes the footer (or closes the stream on an error)
 
@@ -597,13 +599,16 @@ def write_recording(
     application_id: str = "unimoto",
     angle_states: Sequence[int] | None = None,
     series: dict[str, FloatArray] | None = None,
+    stall_s: float = STALL_S,
 ) -> float:
     """Write the run to `path` (.rrd) and return the seconds it took.
 
     The file is written under a temporary name in the same directory
-    (``.<name>.part``) and renamed when complete, footer included, so `path` never
-    holds a half-written file; on any error the temporary file is removed and the
-    error propagates (a file already at `path` stays untouched).
+    (``.<name>.<pid>-<random>.part``) and renamed when complete, footer included, so
+    `path` never holds a half-written file. A write that fails, makes no progress for
+    `stall_s` seconds, or ends without a footer raises RecordingError (one line: the
+    file and the cause; harness/output/recording_file.py); the temporary file is
+    removed and a file already at `path` stays untouched.
 
     angle_states: indices of the angle states (wrapped in /errors); None takes them by name.
     series: the assessment's per-step series (harness/output/assessment.py), (N,) each.
@@ -611,7 +616,7 @@ def write_recording(
     t0 = time.perf_counter()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(
+    write_whole(
         path,
         lambda tmp: _write(
             tmp,
@@ -622,5 +627,6 @@ def write_recording(
             angle_states=angle_states,
             series=series or {},
         ),
+        stall_s=stall_s,
     )
     return time.perf_counter() - t0

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-from rerun.chunk import Chunk, RrdReader
 
 from unimoto.harness.output.recording import TIMELINE
+from unimoto.harness.output.rerun_sdk import Chunk, RrdReader
 from unimoto.models.errors import ScenarioError
 
 
