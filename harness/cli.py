@@ -158,48 +158,22 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
-def _read_arrays(npz: Path) -> Any:
-    """The RunArrays of a run's RUN.npz; ScenarioError (one line) for any other file."""
-    import zipfile
-
-    from unimoto.harness.output.arrays import load_arrays
-
-    if npz.suffix != ".npz":
-        raise ScenarioError(f"{npz}: not an arrays file (expected RUN.npz)")
-    if not npz.is_file():
-        raise ScenarioError(f"{npz}: arrays file not found (written by `unimoto run`)")
-    try:
-        arrays = load_arrays(npz)
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ScenarioError(f"{npz}: not a run's arrays file ({why})") from None
-    if len(arrays.t) == 0 or arrays.x.shape != (len(arrays.t), len(arrays.state_names)):
-        raise ScenarioError(f"{npz}: not a run's arrays file (no samples, or a wrong shape)")
-    return arrays
-
-
 def cmd_plot(args: argparse.Namespace) -> int:
+    from unimoto.harness.output.atomic import check_out_dir
     from unimoto.harness.output.describe import read_metrics
     from unimoto.harness.output.plot import plot_run
+    from unimoto.harness.output.run_files import read_arrays, read_run
 
     path = Path(args.path)
     if path.suffix == ".json":
         meta = read_metrics(path)
-        arrays_field = meta.get("arrays")
-        if arrays_field is not None and not str(arrays_field).endswith(".npz"):
-            raise ScenarioError(f"{path}: arrays: {arrays_field!r} is not an .npz file")
-        npz = Path(arrays_field or path.with_suffix(".npz"))
-        if not npz.is_absolute() and not npz.exists():
-            npz = path.with_suffix(".npz")
+        _, arrays = read_run(path, meta)  # whole, and this run's (run_files.py)
         title = f"{meta['scenario']} ({meta['status']})"
     elif path.suffix == ".npz":
-        npz, title = path, path.stem
+        arrays, title = read_arrays(path), path.stem
     else:
         raise ScenarioError(f"{path}: expected a RUN.json (or its RUN.npz)")
-    arrays = _read_arrays(npz)
     out_dir = Path(args.out) if args.out else path.parent
-    from unimoto.harness.output.atomic import check_out_dir
-
     check_out_dir(out_dir)
     files = plot_run(arrays, out_dir=out_dir, stem=path.stem, title=title)
     for f in files:
@@ -221,10 +195,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from unimoto.harness.output.compare import DEFAULT_METRICS, compare
+    from unimoto.harness.output.compare import DEFAULT_METRICS, compare, figure_path
 
     paths = [Path(p) for p in args.runs]
-    png = None if args.no_png else Path(args.png or paths[0].parent / "compare.png")
+    png = None if args.no_png else figure_path(args.png, paths[0].parent)
     labels = args.labels.split(",") if args.labels else None
     metrics = args.metrics.split(",") if args.metrics else DEFAULT_METRICS
     print(compare(paths, png=png, labels=labels, metrics=metrics, markdown=args.markdown))
@@ -302,7 +276,11 @@ def make_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("compare", help="several runs side by side: one table, one PNG")
     c.add_argument("runs", nargs="+", metavar="RUN.json", help="metrics files of the runs")
-    c.add_argument("--png", default=None, help="the figure (default: compare.png beside the first)")
+    c.add_argument(
+        "--png",
+        default=None,
+        help="the figure's file, or a folder for DIR/compare.png (default: beside the first run)",
+    )
     c.add_argument("--no-png", action="store_true", help="print the table only")
     c.add_argument("--labels", default=None, help="comma-separated labels, one per run")
     c.add_argument(

@@ -200,6 +200,8 @@ def _metrics(
         "warnings": _warnings(scenario, loop),
         # The files' paths; a run that writes nothing (out_dir None) has no such keys.
         **({"recording": str(paths[1]), "arrays": str(paths[2])} if paths else {}),
+        # The resolved scenario, for `compare` to name the settings in which runs differ.
+        "settings": scenario.model_dump(mode="json"),
         "provenance": fingerprint(scenario_yaml),
     }
 

@@ -108,3 +108,102 @@ def test_bad_run_file_exits_2_and_writes_nothing(
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and str(tmp_path) in lines[0], res.stderr
     assert not png.parent.exists()
+
+
+@pytest.fixture(scope="module")
+def rho_runs(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    """One scenario at rho 10 and at rho 20, each in its own folder."""
+    d = tmp_path_factory.mktemp("rho")
+    scn = d / "short_rho.yaml"
+    scn.write_text(SHORT.replace("KIND", "hinf"))
+    paths = []
+    for rho in ("10", "20"):
+        res = cli("run", str(scn), "--out", str(d / rho), "--set", f"controller.rho={rho}", cwd=d)
+        assert res.returncode == 0, res.stderr
+        paths.append(d / rho / "short_rho.json")
+    return paths
+
+
+def test_runs_of_one_scenario_are_labelled_by_the_settings_that_differ(
+    rho_runs: list[Path], tmp_path: Path
+) -> None:
+    runs = load_runs(rho_runs, with_arrays=False)
+    assert [r.label for r in runs] == ["rho=10", "rho=20"]  # both read `hinf` before
+    rows = table_rows(runs)
+    header, body = rows[0], rows[1:]
+    assert header[:3] == ("run", "controller", "rho")
+    assert [r[2] for r in body] == ["10", "20"] and [r[1] for r in body] == ["hinf", "hinf"]
+    res = cli("compare", *map(str, rho_runs), "--png", str(tmp_path / "c.png"), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "rho=10" in res.stdout and "rho=20" in res.stdout
+    # An older JSON without settings still compares, and says so.
+    old = tmp_path / "old" / "short_rho.json"
+    old.parent.mkdir()
+    m = json.loads(rho_runs[1].read_text())
+    del m["settings"]
+    old.write_text(json.dumps(m))
+    (old.parent / "short_rho.npz").write_bytes(rho_runs[1].with_suffix(".npz").read_bytes())
+    res = cli("compare", str(rho_runs[0]), str(old), "--no-png", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "settings not recorded" in res.stdout
+
+
+def _one_line_exit_2(res: object, *names: str) -> str:
+    assert getattr(res, "returncode") == 2, getattr(res, "stderr")  # noqa: B009
+    lines = str(getattr(res, "stderr")).strip().splitlines()  # noqa: B009
+    assert len(lines) == 1, lines
+    for name in names:
+        assert name in lines[0], lines[0]
+    return lines[0]
+
+
+def test_arrays_of_another_run_are_refused(rho_runs: list[Path], tmp_path: Path) -> None:
+    """A JSON beside the .npz of another run (rho 20's arrays under rho 10's name)."""
+    mixed = tmp_path / "mixed" / "short_rho.json"
+    mixed.parent.mkdir()
+    mixed.write_text(rho_runs[0].read_text())
+    (mixed.parent / "short_rho.npz").write_bytes(rho_runs[1].with_suffix(".npz").read_bytes())
+    line = _one_line_exit_2(cli("plot", str(mixed), cwd=tmp_path), str(mixed))
+    assert "belongs to another run" in line
+    assert not list(mixed.parent.glob("*.png"))
+    png = tmp_path / "figs" / "c.png"
+    res = cli("compare", str(rho_runs[0]), str(mixed), "--png", str(png), cwd=tmp_path)
+    assert "belongs to another run" in _one_line_exit_2(res, str(mixed))
+    assert not png.parent.exists()
+
+
+@pytest.mark.parametrize("fault", ["truncated", "unequal_lengths"])
+def test_broken_arrays_are_refused_in_one_line(
+    rho_runs: list[Path], tmp_path: Path, fault: str
+) -> None:
+    run = tmp_path / "short_rho.json"
+    run.write_text(rho_runs[0].read_text())
+    npz = run.with_suffix(".npz")
+    good = rho_runs[0].with_suffix(".npz")
+    if fault == "truncated":
+        data = good.read_bytes()
+        npz.write_bytes(data[: len(data) // 2])
+        what = "not a whole arrays file"
+    else:
+        with np.load(good) as z:
+            arrays = {k: z[k] for k in z.files}
+        arrays["x"] = arrays["x"][:-1]
+        np.savez(npz, **arrays)  # type: ignore[arg-type]
+        what = "x has"
+    for args in (("plot", str(run)), ("compare", str(run), "--no-png")):
+        line = _one_line_exit_2(cli(*args, cwd=tmp_path), str(npz))
+        assert what in line and "Traceback" not in line
+
+
+def test_compare_png_into_a_folder_reports_the_final_path(
+    two_runs: list[Path], tmp_path: Path
+) -> None:
+    folder = tmp_path / "figures"
+    folder.mkdir()
+    res = cli("compare", *map(str, two_runs), "--png", str(folder), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    final = folder / "compare.png"
+    assert res.stdout.strip().splitlines()[-1] == str(final)
+    assert ".part" not in res.stdout
+    assert [p.name for p in folder.iterdir()] == ["compare.png"]
+    assert imread(final).shape[0] > 0

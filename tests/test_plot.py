@@ -155,3 +155,55 @@ def test_check_figures_draw_the_run_s_series() -> None:
     np.testing.assert_allclose(nees[key], np.sum(e**2, axis=1) / 1e-4, rtol=1e-9)
     band = nees["95 % band"]
     assert band[0] == pytest.approx(0.2157952826, rel=1e-8)  # chi2(3).ppf(0.025)
+
+
+def lane_change_arrays(n_steps: int = 3000) -> RunArrays:
+    """A 3.5 m lane change over 150 m at 5 m/s: the motorcycle's path shape."""
+    a = make_arrays(n_steps, estimate=False)
+    t = a.t
+    x = 5.0 * t * 150.0 / (5.0 * t[-1])
+    y = 3.5 / (1.0 + np.exp(-(x - 40.0) / 4.0))
+    a.x_ref[:, 0], a.x_ref[:, 1] = x, y
+    a.x[:, 0], a.x[:, 1] = x, y + 0.01 * np.sin(t)
+    return a
+
+
+def test_lane_change_path_is_readable_not_a_flat_line() -> None:
+    ax = path_figure(lane_change_arrays()).axes[0]
+    assert ax.get_aspect() == "auto"  # each axis on its own span, said in the label
+    assert "not to scale" in ax.get_ylabel()
+    y0, y1 = ax.get_ylim()
+    assert y0 < 0.0 and 3.5 < y1 < 6.0  # the y-range is set to the path
+    # The 3.5 m of the lane change take more than half of the plot's height in pixels
+    # (with equal axes they took under 3 %).
+    fig = ax.figure
+    fig.canvas.draw()
+    (_, p0), (_, p1) = ax.transData.transform([(75.0, 0.0), (75.0, 3.5)])
+    assert (p1 - p0) > 0.5 * ax.get_window_extent().height
+    # A path whose spans are comparable (the circle) keeps equal axes.
+    assert path_figure(make_arrays()).axes[0].get_aspect() == 1.0
+
+
+def test_legends_do_not_cover_the_data() -> None:
+    a = with_checks(make_arrays())
+    figs = [path_figure(a), states_figure(a), errors_figure(a), inputs_figure(a)]
+    figs += list(check_figures(a).values())
+    for fig in figs:
+        fig.canvas.draw()
+        for ax in fig.axes:
+            legend = ax.get_legend()
+            assert legend is not None
+            box, area = legend.get_window_extent(), ax.get_window_extent()
+            assert not box.overlaps(area), (ax.get_ylabel(), box, area)
+            # and it is inside the figure, not cut off
+            fig_box = fig.bbox
+            assert box.x1 <= fig_box.x1 + 1 and box.y0 >= fig_box.y0 - 1
+
+
+def test_attenuation_axes_say_what_they_hold() -> None:
+    a = with_checks(make_arrays())
+    ax_run, ax_d = check_figures(a)["attenuation"].axes
+    assert "weighted e^2 s" not in ax_run.get_ylabel()
+    assert ax_run.get_ylabel().startswith("error energy")
+    assert "time integrals of" in ax_run.get_title() and "m, rad" in ax_run.get_title()
+    assert "m/s, rad/s" in ax_d.get_title()  # d is in the units of the state rates

@@ -232,13 +232,21 @@ def save_arrays(path: str | Path, arrays: RunArrays) -> None:
 
 
 def load_arrays(path: str | Path) -> RunArrays:
-    """Read arrays written by `save_arrays`."""
+    """Read arrays written by `save_arrays`.
+
+    ValueError when they do not fit together (`check_shapes`); KeyError when a required
+    array is missing; the zip reader's errors (BadZipFile, EOFError, OSError) for a file
+    that is not a whole .npz.
+    """
     with np.load(path) as z:
+        missing = [k for k in _REQUIRED if k not in z.files]
+        if missing:
+            raise KeyError(f"no {', '.join(missing)}")
         get = {
             k: (z[k] if k in z.files else None)
             for k in _ARRAY_FIELDS + _CHECK_SERIES + _CHECK_STATIC
         }
-        return RunArrays(
+        arrays = RunArrays(
             state_names=tuple(str(s) for s in z["state_names"]),
             input_names=tuple(str(s) for s in z["input_names"]),
             body_names=tuple(str(s) for s in z["body_names"]),
@@ -246,6 +254,36 @@ def load_arrays(path: str | Path) -> RunArrays:
             diagnostics={k[len(_DIAG) :]: z[k] for k in z.files if k.startswith(_DIAG)},
             **get,  # type: ignore[arg-type]
         )
+    check_shapes(arrays)
+    return arrays
+
+
+# What every run's .npz holds.
+_REQUIRED = (*_ARRAY_FIELDS[:10], "state_names", "input_names", "body_names")
+# Per-step arrays whose second axis has one entry per state (n) or per input (m).
+_PER_STATE = ("x", "x_ref", "x_hat", "x_prior", "z_meas")
+_PER_INPUT = ("u", "u_ref", "at_limit")
+
+
+def check_shapes(arrays: RunArrays) -> None:
+    """ValueError (naming the array) unless every per-step array has one row per sample
+    of `t` (N), the state arrays n columns and the input arrays m: the arrays of one run."""
+    t = np.asarray(arrays.t)
+    if t.ndim != 1:
+        raise ValueError(f"t has shape {t.shape}, expected (N,)")
+    N, n, m = len(t), len(arrays.state_names), len(arrays.input_names)
+    per_step = {k: getattr(arrays, k) for k in (*_ARRAY_FIELDS[1:], *_CHECK_SERIES)}
+    per_step.update({f"diag__{k}": v for k, v in arrays.diagnostics.items()})
+    for name, a in per_step.items():
+        if a is None:
+            continue
+        shape = np.shape(a)
+        if len(shape) == 0 or shape[0] != N:
+            rows = shape[0] if shape else 0
+            raise ValueError(f"{name} has {rows} rows, t has {N}: arrays of unequal length")
+        width = n if name in _PER_STATE else m if name in _PER_INPUT else None
+        if width is not None and (len(shape) != 2 or shape[1] != width):
+            raise ValueError(f"{name} has shape {shape}, expected ({N}, {width})")
 
 
 def angle_indices(arrays: RunArrays, angle_states: Sequence[int] | None = None) -> list[int]:

@@ -15,7 +15,6 @@ nothing is written.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -26,8 +25,17 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from unimoto.harness.output.arrays import RunArrays, angle_indices, load_arrays, tracking_errors
-from unimoto.harness.output.describe import method_name
+from unimoto.harness.output.arrays import RunArrays, angle_indices, tracking_errors
+from unimoto.harness.output.describe import method_name, read_metrics
+from unimoto.harness.output.plot import set_path_limits
+from unimoto.harness.output.run_files import read_run
+from unimoto.harness.output.settings import (
+    differing,
+    run_settings,
+    settings_text,
+    short_names,
+    value_text,
+)
 from unimoto.models.errors import ScenarioError
 
 DEFAULT_METRICS = ("rmse", "late_rmse")
@@ -36,6 +44,9 @@ DPI = 100
 FIGURE_IN = (13.0, 6.5)  # [in] width, height: the path on the left, two error panels right
 REF_COLOR = "0.45"
 SETTLE_M = 0.01  # [m] the position error a run has settled within
+# The differing settings the table shows as columns (and labels name); the rest are
+# listed under the table (`settings_note`).
+MAX_SETTING_COLUMNS = 4
 
 
 @dataclass(frozen=True)
@@ -48,34 +59,25 @@ class ComparedRun:
     arrays: RunArrays | None
 
 
-def read_metrics(path: Path) -> dict[str, Any]:
-    """A run's metrics JSON; ScenarioError (one line) when missing or not a run's metrics."""
-    try:
-        m = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: file not found") from None
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
-    except ValueError:
-        raise ScenarioError(f"{path}: not a metrics file (not JSON)") from None
-    if not isinstance(m, dict) or not isinstance(m.get("rmse"), dict) or "status" not in m:
-        raise ScenarioError(f"{path}: not a run's metrics file (no status and rmse)")
-    return m
-
-
-def arrays_path(json_path: Path, m: dict[str, Any]) -> Path:
-    """The run's .npz: the JSON's "arrays" entry when it exists, else the file beside the JSON."""
-    named = m.get("arrays")
-    if named and Path(named).exists():
-        return Path(named)
-    return json_path.with_suffix(".npz")
+def differing_settings(runs: Sequence[ComparedRun]) -> list[str]:
+    """The dotted scenario keys in which the runs' settings differ (settings.py)."""
+    return differing([run_settings(r.metrics) for r in runs])
 
 
 def _labels(paths: Sequence[Path], metrics: Sequence[dict[str, Any]]) -> list[str]:
+    """Each run's scenario name where the names differ; where they repeat, the settings
+    that differ (rho=10, rho=20), led by the name where not all names are the same;
+    else folder/stem (the same scenario and settings, e.g. two versions of the code)."""
     names = [str(m.get("scenario") or p.stem) for p, m in zip(paths, metrics, strict=True)]
     if len(set(names)) == len(names):
         return names
-    # The same scenario run twice (two output folders): tell them apart by folder.
+    flat = [run_settings(m) for m in metrics]
+    keys = differing(flat)
+    if keys:
+        texts = [settings_text(f, keys[:MAX_SETTING_COLUMNS]) for f in flat]
+        if len(set(names)) == 1:
+            return texts
+        return [f"{n} {t}" for n, t in zip(names, texts, strict=True)]
     return [f"{p.parent.name}/{p.stem}" for p in paths]
 
 
@@ -91,15 +93,7 @@ def load_runs(
     names = list(labels) if labels is not None else _labels([Path(p) for p in paths], metrics)
     runs = []
     for p, m, label in zip(paths, metrics, names, strict=True):
-        arrays = None
-        if with_arrays:
-            npz = arrays_path(Path(p), m)
-            if not npz.exists():
-                raise ScenarioError(f"{p}: its arrays file {npz} is missing")
-            try:
-                arrays = load_arrays(npz)
-            except (OSError, ValueError, KeyError) as exc:
-                raise ScenarioError(f"{npz}: not a run's arrays file ({exc})") from None
+        arrays = read_run(Path(p), m)[1] if with_arrays else None
         runs.append(ComparedRun(label, Path(p), m, arrays))
     return runs
 
@@ -147,15 +141,22 @@ def table_rows(
             if s not in states:
                 states.append(s)
     short = {"rmse": "", "late_rmse": "late ", "max_abs_error": "max ", "estimation_rmse": "est "}
-    header = ("run", "controller", "status", "rmse xy", "late xy", "settle [s]") + tuple(
-        f"{short[k]}{s}" for k in metrics for s in states
+    keys = differing_settings(runs)[:MAX_SETTING_COLUMNS]
+    names = short_names(keys)
+    header = (
+        ("run", "controller")
+        + tuple(names[k] for k in keys)
+        + ("status", "rmse xy", "late xy", "settle [s]")
+        + tuple(f"{short[k]}{s}" for k in metrics for s in states)
     )
     rows = [header]
     for r in runs:
         m = r.metrics
+        flat = run_settings(m)
         cells = [
             r.label,
             method_name(m),
+            *(("?" if flat is None else value_text(flat.get(k))) for k in keys),
             str(m.get("status")),
             _num(position_rmse(m)),
             _num(position_rmse(m, "late_rmse")),
@@ -166,6 +167,20 @@ def table_rows(
             cells += [_num(d.get(s)) for s in states]
         rows.append(tuple(cells))
     return rows
+
+
+def settings_note(runs: Sequence[ComparedRun]) -> str:
+    """A line on the settings that differ beyond the table's columns, and on runs whose
+    JSON recorded none ('' when there is nothing to say)."""
+    keys = differing_settings(runs)
+    parts = []
+    if len(keys) > MAX_SETTING_COLUMNS:
+        rest = keys[MAX_SETTING_COLUMNS:]
+        parts.append(f"{len(rest)} more settings differ: {', '.join(rest)}")
+    unknown = [r.label for r in runs if run_settings(r.metrics) is None]
+    if unknown and len(unknown) < len(runs):
+        parts.append(f"settings not recorded (an older run): {', '.join(unknown)}")
+    return "; ".join(parts)
 
 
 def format_table(rows: Sequence[tuple[str, ...]], *, markdown: bool = False) -> str:
@@ -220,10 +235,12 @@ def compare_figure(runs: Sequence[ComparedRun], *, title: str = "") -> Figure:
         if idx:
             ax_ang.plot(a.t, e[:, idx[0]], color=color, lw=1.0)
             angle_name = angle_name or a.state_names[idx[0]]
-    ax_path.set_aspect("equal", adjustable="datalim")
     ax_path.set_xlabel("x [m]")
     ax_path.set_ylabel("y [m]")
-    ax_path.legend(loc="best", fontsize="small")
+    set_path_limits(ax_path, [d.x_ref for d in drawn] + [r.arrays.x for r in runs if r.arrays])
+    ax_path.legend(
+        loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, fontsize="small", borderaxespad=0
+    )
     ax_pos.set_ylabel("|p - p_ref| [m]")
     ax_pos.set_yscale("log")
     ax_ang.set_ylabel(f"e_{angle_name} [rad]" if angle_name else "angle error [rad]")
@@ -234,6 +251,21 @@ def compare_figure(runs: Sequence[ComparedRun], *, title: str = "") -> Figure:
     if title:
         fig.suptitle(title)
     return fig
+
+
+FIGURE_NAME = "compare.png"
+
+
+def figure_path(png: str | Path | None, default_dir: Path) -> Path:
+    """Where compare writes its figure: `png` itself, or FIGURE_NAME in it when it names
+    a folder (an existing one, or a path ending in a separator); FIGURE_NAME in
+    `default_dir` when None. This is the path compare reports, never a temporary one."""
+    if png is None:
+        return Path(default_dir) / FIGURE_NAME
+    text = str(png)
+    if Path(text).is_dir() or text.endswith(("/", "\\")):
+        return Path(text) / FIGURE_NAME
+    return Path(text)
 
 
 def compare(
@@ -248,6 +280,9 @@ def compare(
     """The table as text; writes the figure to `png` (None: no figure)."""
     runs = load_runs(paths, labels=labels)
     text = format_table(table_rows(runs, metrics), markdown=markdown)
+    note = settings_note(runs)
+    if note:
+        text += "\n" + note
     if png is not None:
         from unimoto.harness.output.atomic import write_atomic
 

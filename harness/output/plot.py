@@ -57,8 +57,38 @@ def unit(name: str) -> str:
     return UNITS.get(name, "-")
 
 
-def _legend(ax: Axes, **kw: object) -> None:
-    ax.legend(loc="upper right", fontsize="x-small", **kw)  # type: ignore[arg-type]
+def legend_outside(ax: Axes) -> None:
+    """The legend beside the axes, right of the plot area, one entry a row, so that it
+    never covers a trace (constrained layout makes room for it)."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize="x-small")
+
+
+_legend = legend_outside
+
+# Where the x and y spans of a path differ more than this factor, equal axes would draw it
+# as a line (a 3.5 m lane change over 150 m): each axis is then scaled to its own span.
+MAX_ASPECT = 4.0
+MIN_SPAN_M = 0.5  # [m] the smallest span an axis is scaled to (a straight line stays readable)
+
+
+def set_path_limits(ax: Axes, paths: Sequence[np.ndarray]) -> bool:
+    """Scale the x-y axes to the paths (each (N x 2) [m]): equal axes where the spans are
+    comparable, else each axis over its own span with a margin, and the y label says
+    "not to scale". Returns True when the axes are equal."""
+    pts = np.concatenate([np.asarray(p, dtype=np.float64)[:, :2] for p in paths])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) == 0:
+        return False
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    span = np.maximum(hi - lo, MIN_SPAN_M)
+    if span.max() / span.min() <= MAX_ASPECT:
+        ax.set_aspect("equal", adjustable="datalim")
+        return True
+    mid, pad = (lo + hi) / 2.0, 0.55 * span * np.array([1.04, 1.2])
+    ax.set_xlim(mid[0] - pad[0], mid[0] + pad[0])
+    ax.set_ylim(mid[1] - pad[1], mid[1] + pad[1])
+    ax.set_ylabel(f"{ax.get_ylabel()} (not to scale)")
+    return False
 
 
 def _has_riccati(arrays: RunArrays) -> bool:
@@ -107,11 +137,14 @@ def path_figure(arrays: RunArrays, *, title: str = "") -> Figure:
             arrays.x_hat[:, 0], arrays.x_hat[:, 1], color=EST, lw=1.0, ls=EST_LS, label="estimate"
         )
     ax.plot(arrays.x[:1, 0], arrays.x[:1, 1], "o", color=TRUE, ms=5, label="start (true)")
-    ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
+    set_path_limits(ax, [arrays.x_ref, arrays.x])
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
+    # Below the plot: beside it would take a third of a square figure.
+    ax.legend(
+        loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=4, fontsize="small", borderaxespad=0
+    )
     if title:
         ax.set_title(title)
     return fig
@@ -137,7 +170,7 @@ def states_figure(arrays: RunArrays, *, title: str = "") -> Figure:
         if est is not None:
             ax.plot(t, est[:, i], color=EST, lw=1.0, ls=EST_LS, label="estimate")
         ax.set_ylabel(f"{name} [{unit(name)}]")
-        _legend(ax, ncol=3)
+        _legend(ax)
     if title:
         fig.suptitle(title)
     return fig
@@ -154,7 +187,7 @@ def errors_figure(
         ax.plot(arrays.t, e[:, i], color=TRUE, lw=1.0, label=f"{name} - {name}_ref")
         ax.axhline(0.0, color="k", lw=0.5, label="zero")
         ax.set_ylabel(f"e_{name} [{unit(name)}]")
-        _legend(ax, ncol=2)
+        _legend(ax)
     fig.suptitle(f"{title}: {ERROR_SIGN}" if title else ERROR_SIGN)
     return fig
 
@@ -169,7 +202,7 @@ def inputs_figure(arrays: RunArrays, *, title: str = "") -> Figure:
         axes[j].plot(t, arrays.u[:, j], color=TRUE, lw=1.0, ls=TRUE_LS, label="applied")
         axes[j].plot(t, arrays.u_ref[:, j], color=REF, lw=1.5, ls=REF_LS, label="feedforward")
         axes[j].set_ylabel(f"{name} [{unit(name)}]")
-        _legend(axes[j], ncol=2)
+        _legend(axes[j])
     if _has_riccati(arrays):
         axes[m].plot(t, arrays.rho_used, color=TRUE, lw=1.0, label="rho used")
         bad = ~np.asarray(arrays.feasible, dtype=bool)
@@ -218,7 +251,7 @@ def _band(ax: Axes, t: np.ndarray, s: dict[str, np.ndarray], key: str, what: str
     ax.set_yscale("log")
     ax.set_ylabel(f"{key.upper()} [-]")
     ax.set_title(f"{what}: " + _band_fraction(s[key], lo, hi), fontsize="small")
-    _legend(ax, ncol=2)
+    _legend(ax)
 
 
 def path_frame_figure(arrays: RunArrays, checks: Assessment, *, title: str = "") -> Figure:
@@ -234,7 +267,7 @@ def path_frame_figure(arrays: RunArrays, checks: Assessment, *, title: str = "")
         ax.plot(arrays.t, checks.series[key], color=TRUE, lw=1.0, label=label)
         ax.axhline(0.0, color="k", lw=0.5, label="zero")
         ax.set_ylabel(ylabel)
-        _legend(ax, ncol=2)
+        _legend(ax)
     fig.suptitle(f"{title}: path-frame errors" if title else "path-frame errors")
     return fig
 
@@ -248,16 +281,44 @@ def attenuation_figure(arrays: RunArrays, checks: Assessment, *, title: str = ""
     ax_run.plot(t, s["att_lhs"], color=TRUE, lw=1.2, ls=TRUE_LS, label="2V(t) - 2V(0) + int e'Qe")
     ax_run.plot(t, s["att_rhs"], color=REF, lw=1.5, ls="--", label="rho^2 int |d|^2")
     ax_run.set_yscale("symlog", linthresh=1e-6)
-    ax_run.set_ylabel("[weighted e^2 s]")
-    ax_run.set_title("eq. 7.112 holds while the blue line is below the red", fontsize="small")
-    _legend(ax_run, ncol=2)
+    # Both sides are time integrals of squared errors weighted by Q (and of rho^2 |d|^2).
+    ax_run.set_ylabel("error energy\n[Q-weighted unit^2 s]")
+    ax_run.set_title(
+        "eq. 7.112 holds while the blue line is below the red. Both sides: time integrals of"
+        f"\nsquared errors weighted by Q, the errors in {_state_units(arrays)}",
+        fontsize="small",
+    )
+    _legend(ax_run)
     ax_d.plot(t, s["att_d_norm"], color="gray", lw=0.8, label="|d| (L = I)")
     ax_d.set_yscale("log")
-    ax_d.set_ylabel("|d| [state units/s]")
+    ax_d.set_ylabel("|d| [unit/s]")
+    ax_d.set_title(
+        "d: the error dynamics the linearized model does not explain, in " + _rate_units(arrays),
+        fontsize="small",
+    )
     _legend(ax_d)
     if title:
         fig.suptitle(title)
     return fig
+
+
+def _distinct(units: Sequence[str]) -> list[str]:
+    return [u for i, u in enumerate(units) if u != "-" and u not in units[:i]]
+
+
+def _per_second(u: str) -> str:
+    """A state's unit divided by seconds: m -> m/s, rad/s -> rad/s^2."""
+    return f"{u[:-2]}/s^2" if u.endswith("/s") else f"{u}/s"
+
+
+def _state_units(arrays: RunArrays) -> str:
+    """The units of the states, each once: "m, rad" (unicycle)."""
+    return ", ".join(_distinct([unit(n) for n in arrays.state_names])) or "-"
+
+
+def _rate_units(arrays: RunArrays) -> str:
+    """The units of d, the residual of the error dynamics: each state's unit per second."""
+    return ", ".join(_distinct([_per_second(unit(n)) for n in arrays.state_names])) or "-"
 
 
 def check_figures(arrays: RunArrays, *, title: str = "") -> dict[str, Figure]:
