@@ -183,7 +183,7 @@ def test_broken_arrays_are_refused_in_one_line(
     if fault == "truncated":
         data = good.read_bytes()
         npz.write_bytes(data[: len(data) // 2])
-        what = "not a whole arrays file"
+        what = "not a whole .npz"
     else:
         with np.load(good) as z:
             arrays = {k: z[k] for k in z.files}

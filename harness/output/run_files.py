@@ -63,7 +63,9 @@ def read_arrays(npz: Path) -> RunArrays:
     try:
         arrays = load_arrays(npz)
     except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
-        raise ScenarioError(f"{npz}: not a whole arrays file ({_first_line(exc)})") from None
+        raise ScenarioError(
+            f"{npz}: not a run's arrays file (not a whole .npz: {_first_line(exc)})"
+        ) from None
     except (ValueError, KeyError) as exc:
         raise ScenarioError(f"{npz}: not a run's arrays file ({_first_line(exc)})") from None
     if len(arrays.t) == 0:
