@@ -42,11 +42,11 @@ def load_scenario(source: str | os.PathLike[str], overrides: Sequence[str] = ())
     source: a scenario YAML file, or the name of a shipped scenario (`unimoto list`); a file
     that exists wins over a shipped name. overrides: "dotted.key=value" strings, the value
     parsed as YAML, validated like the file. Raises ScenarioError (one line naming the
-    file and the field) on bad input.
+    file, or the override, and the field) on bad input, a wrong argument type included.
     """
     from unimoto.harness.scenario import load_named
 
-    return load_named(os.fspath(source), _overrides(overrides))
+    return load_named(_source(source), _overrides(overrides))
 
 
 def run(
@@ -60,35 +60,46 @@ def run(
 ) -> Outcome:
     """Build and simulate one scenario; return its Outcome (metrics, arrays, file paths).
 
-    scenario: a Scenario (from `load_scenario`), a scenario file's path, or a shipped
-      scenario's name.
+    scenario: a Scenario (from `load_scenario`; it is validated again, so one built with
+      `model_construct` or changed in place is checked like a file), a scenario file's
+      path, or a shipped scenario's name.
     out_dir: where to write NAME.json, NAME.npz and NAME.rrd (str or path); None (the
       default) writes nothing and the Outcome's paths are None.
-    overrides: "dotted.key=value" strings as `--set` takes them, applied to the scenario
-      (a Scenario object too) and validated like a file.
+    overrides: "dotted.key=value" strings as `--set` takes them (a list or tuple of
+      strings, or one string), applied to the scenario (a Scenario object too) and
+      validated like a file.
     controller / estimator: an object to run in place of the scenario's own, for
       interactive work without a factory string; it must satisfy the protocol of
-      unimoto.harness.plugins (a controller: reset(u0) and __call__(t, belief, ref) -> u).
-      The metrics record it as {"object": "module.Type"} under "plugins".
+      unimoto.harness.plugins (docs/plugins.md; a controller: reset(u0) and
+      __call__(t, belief, ref) -> u), checked before the run. The metrics record it as
+      {"object": "module.Type"} under "plugins". Such a run is named NAME+Type (its
+      files too: `NAME+MyLaw.json`), so it never overwrites the files of the scenario's
+      own run in the same out_dir.
     progress: show a progress bar on stderr.
 
-    A run that fails (the vehicle falls, a plugin raises, ...) returns normally: its
-    `status` says what happened. Bad input raises ScenarioError before anything runs.
+    A run that fails (the vehicle falls, a plugin raises or calls sys.exit, ...) returns
+    normally: its `status` says what happened, and a plugin's traceback is in
+    metrics["traceback"]. Bad input raises ScenarioError naming the argument or the
+    field, before anything runs.
     """
     from pathlib import Path
 
     from unimoto.harness.run import run as _run
-    from unimoto.harness.scenario import Scenario, apply_overrides, validate
+    from unimoto.harness.scenario import Scenario, validate_overridden
 
     extra = _overrides(overrides)
     if isinstance(scenario, Scenario):
-        scn, source = scenario, scenario.name or "scenario"
-        if extra:
-            raw = apply_overrides(scenario.model_dump(mode="json"), extra)
-            scn = validate(raw, source=source)
+        source = scenario.name or "scenario"
+        scn = validate_overridden(_scenario_tree(scenario), extra, source=source)
     else:
-        source = os.fspath(scenario)
+        source = _source(scenario, "scenario")
         scn = load_scenario(source, extra)
+    if out_dir is not None and not isinstance(out_dir, str | os.PathLike):
+        raise _error(
+            f"out_dir: expected a folder path (str or os.PathLike) or None, got {out_dir!r}"[:300]
+        )
+    if not isinstance(progress, bool):
+        raise _error(f"progress: expected True or False, got {progress!r}")
     return _run(
         scenario=scn,
         out_dir=None if out_dir is None else Path(out_dir),
@@ -99,9 +110,55 @@ def run(
     )
 
 
-def _overrides(overrides: Sequence[str]) -> list[str]:
-    # One string is one override, not a sequence of one-character ones.
-    return [overrides] if isinstance(overrides, str) else list(overrides)
+def _error(text: str) -> Exception:
+    from unimoto.harness.scenario import one_line
+    from unimoto.models.errors import ScenarioError
+
+    return ScenarioError(one_line(text))
+
+
+def _source(source: object, argument: str = "source") -> str:
+    """A scenario's path or shipped name as text; ScenarioError naming `argument` else."""
+    if isinstance(source, str | os.PathLike):
+        text = os.fspath(source)
+        if isinstance(text, str):
+            return text
+    raise _error(
+        f"{argument}: expected a Scenario, a scenario file's path or a shipped scenario's "
+        f"name, got {type(source).__name__} {source!r}"[:300]
+    )
+
+
+def _scenario_tree(scn: Scenario) -> dict[str, Any]:
+    """The Scenario's fields as a plain tree, to be validated again (a Scenario made with
+    model_construct, or changed behind pydantic's back, may hold anything)."""
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # pydantic's serializer warns of unexpected types
+            tree: dict[str, Any] = scn.model_dump(mode="python", warnings=False)
+    except Exception as exc:
+        what = " ".join(str(exc).split())[:200]
+        raise _error(f"scenario: the Scenario object cannot be read ({what})") from None
+    return tree
+
+
+def _overrides(overrides: object) -> list[str]:
+    """The overrides as a list of strings; ScenarioError naming the argument else.
+
+    One string is one override, not a sequence of one-character ones."""
+    if isinstance(overrides, str):
+        return [overrides]
+    if not isinstance(overrides, list | tuple):
+        raise _error(
+            "overrides: expected a list of 'key=value' strings (or one string), got "
+            f"{type(overrides).__name__} {overrides!r}"[:300]
+        )
+    for i, o in enumerate(overrides):
+        if not isinstance(o, str):
+            raise _error(f"overrides[{i}]: expected a 'key=value' string, got {o!r}"[:300])
+    return list(overrides)
 
 
 def __getattr__(name: str) -> Any:

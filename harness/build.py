@@ -16,7 +16,20 @@ from unimoto.estimators.base import Estimator
 from unimoto.harness.plants.base import Plant
 from unimoto.harness.plants.cache import PlantCache
 from unimoto.harness.plants.model import ModelPlant
-from unimoto.harness.scenario import Scenario
+from unimoto.harness.scenario import (
+    DkfConfig,
+    EkfConfig,
+    FlatnessControllerConfig,
+    HinfControllerConfig,
+    HinfKfConfig,
+    LqrControllerConfig,
+    NoControllerConfig,
+    NoEstimatorConfig,
+    PluginControllerConfig,
+    PluginEstimatorConfig,
+    Scenario,
+    UkfConfig,
+)
 from unimoto.harness.sensors import Sensors
 from unimoto.models.base import FloatArray, Model, Reference
 from unimoto.models.belief import Belief
@@ -112,49 +125,51 @@ def build_controller(scn: Scenario, model: Model, *, source: str = "") -> Contro
     """The scenario's controller; a plugin is imported, called and checked here (a failure
     is a ScenarioError naming `source` and controller.factory)."""
     cc = scn.controller
-    q = tuple(cc.q) if cc.q is not None else DEFAULT_Q[scn.vehicle]
-    match cc.kind:
-        case "hinf":
+    match cc:
+        case HinfControllerConfig():
             from unimoto.controllers.hinf import HinfController
 
             return HinfController(
                 model=model,
                 r=cc.r,
                 rho=cc.rho,
-                q=q,
+                q=_q(scn, cc.q),
                 feedforward=cc.feedforward,
                 on_infeasible=cc.on_infeasible,
                 rho_margin=cc.rho_margin,
                 solver=cc.solver,
                 feedforward_lead=0.5 / cc.rate_hz,
             )
-        case "lqr":
+        case LqrControllerConfig():
             from unimoto.controllers.hinf import LqrController
 
             return LqrController(
                 model=model,
                 r=cc.r,
-                q=q,
+                q=_q(scn, cc.q),
                 feedforward=cc.feedforward,
                 on_infeasible="error" if cc.on_infeasible == "error" else "hold",
                 solver=cc.solver,
                 feedforward_lead=0.5 / cc.rate_hz,
             )
-        case "flatness":
+        case FlatnessControllerConfig():
             from unimoto.controllers.flatness import FlatnessController
 
             return FlatnessController(poles=cc.poles, dt=1.0 / cc.rate_hz, xi_min=cc.xi_min)
-        case "none":
+        case NoControllerConfig():
             return FeedforwardOnly()
-        case "plugin":
+        case PluginControllerConfig():
             from unimoto.harness.plugins import ControllerContext, build_controller_plugin
 
-            assert cc.factory is not None  # the schema requires it with kind plugin
             ctx = ControllerContext(
                 model=model, dt=1.0 / cc.rate_hz, params=cc.params, vehicle=scn.vehicle
             )
             return build_controller_plugin(cc.factory, ctx, source=source or scn.name or "run")
     raise AssertionError(f"unhandled controller {cc.kind}")
+
+
+def _q(scn: Scenario, q: list[float] | None) -> tuple[float, ...]:
+    return tuple(q) if q is not None else DEFAULT_Q[scn.vehicle]
 
 
 def build_estimator(
@@ -168,17 +183,18 @@ def build_estimator(
     from unimoto.estimators.dkf import DEFAULT_ACCEL_INTENSITY
     from unimoto.estimators.ekf import DEFAULT_PROCESS_VAR
 
-    pv = DEFAULT_PROCESS_VAR if ec.process_var is None else ec.process_var
-    if isinstance(ec.process_var, list) and len(ec.process_var) != model.n and ec.kind != "dkf":
-        raise ValueError(f"estimator.process_var needs {model.n} entries, one per state")
-    match ec.kind:
-        case "none":
+    if isinstance(ec, EkfConfig | HinfKfConfig | UkfConfig):
+        if isinstance(ec.process_var, list) and len(ec.process_var) != model.n:
+            raise ValueError(f"estimator.process_var needs {model.n} entries, one per state")
+    match ec:
+        case NoEstimatorConfig():
             return None
-        case "ekf":
+        case EkfConfig():
             from unimoto.estimators.ekf import EKF
 
+            pv = DEFAULT_PROCESS_VAR if ec.process_var is None else ec.process_var
             return EKF(model=model, meas_std=meas_std, process_var=pv)
-        case "dkf":
+        case DkfConfig():
             from unimoto.estimators.dkf import DerivativeFreeKF
 
             accel = DEFAULT_ACCEL_INTENSITY if ec.process_var is None else ec.process_var
@@ -188,29 +204,31 @@ def build_estimator(
                 measure=tuple(ch for ch in ec.measure if ch in model.state_names),
                 process_var=accel,
             )
-        case "hinf":
+        case HinfKfConfig():
             from unimoto.estimators.hinf_kf import HInfinityKF
 
+            pv = DEFAULT_PROCESS_VAR if ec.process_var is None else ec.process_var
             return HInfinityKF(model=model, meas_std=meas_std, process_var=pv, theta=ec.theta)
-        case "ukf":
+        case UkfConfig():
             from unimoto.estimators.ukf import UKF
 
+            pv = DEFAULT_PROCESS_VAR if ec.process_var is None else ec.process_var
             return UKF(model=model, meas_std=meas_std, process_var=pv)
-        case "plugin":
+        case PluginEstimatorConfig():
             from unimoto.harness.plugins import (
                 EstimatorContext,
                 SensorSpec,
                 build_estimator_plugin,
+                read_only,
             )
 
-            assert ec.factory is not None  # the schema requires it with kind plugin
             rate = scn.controller.rate_hz
             spec = SensorSpec(
                 measure=tuple(ec.measure),
                 noise_std=tuple(float(s) for s in ec.noise_std),
                 rate_hz=tuple(float(r) for r in (ec.rate_hz or [rate] * len(ec.measure))),
                 state_idx=tuple(int(i) for i in sensors.state.idx),
-                state_noise_std=meas_std,
+                state_noise_std=read_only(meas_std),
                 input_idx=tuple(int(i) for i in sensors.inputs.idx),
             )
             ctx = EstimatorContext(
@@ -261,8 +279,8 @@ def build(scn: Scenario, plants: PlantCache | None = None, *, source: str = "") 
     controller = build_controller(scn, model, source=source)
     sensors = None
     estimator = None
-    if scn.estimator.kind != "none":
-        ec = scn.estimator
+    ec = scn.estimator
+    if not isinstance(ec, NoEstimatorConfig):
         sensors = Sensors.build(model, ec.measure, ec.noise_std, ec.rate_hz, scn.controller.rate_hz)
         estimator = build_estimator(scn, model, sensors, source=source)
     return Setup(model, plant, reference, controller, sensors, estimator)

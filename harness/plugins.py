@@ -60,8 +60,12 @@ from __future__ import annotations
 import copy
 import importlib
 import inspect
+import itertools
 import math
+import os
 import re
+import traceback
+import types
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -217,20 +221,87 @@ ESTIMATOR_METHODS = ("reset", "predict", "update")
 ESTIMATOR_ATTRIBUTES = ("belief",)
 
 
+# Frames of a plugin's exception kept for the metrics and stderr (the innermost ones).
+MAX_FRAMES = 8
+_SEQUENCE = itertools.count()
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One frame of a plugin's traceback: file, line, function and the line's code."""
+
+    file: str
+    line: int
+    function: str
+    code: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"file": self.file, "line": self.line, "function": self.function, "code": self.code}
+
+
 class PluginError(UnimotoError):
     """A plugin raised (or returned something unusable) while the run went on.
 
     role: "controller" | "estimator"; plugin: its name (the factory string, or the type
     of an object passed from Python); method: where it happened ("reset", "__call__",
-    "predict", "update", "diagnostics"); what: one line (the exception's type and text).
+    "predict", "update", "belief", "info", "diagnostics"); what: one line (the exception's
+    type and text, or what is wrong with the value returned). exception: the exception's
+    one line, and frames its innermost MAX_FRAMES frames (file, line, function, code),
+    when the plugin raised; empty for an unusable value. seq orders the errors of a run.
     """
 
-    def __init__(self, role: str, plugin: str, method: str, what: str) -> None:
+    def __init__(
+        self,
+        role: str,
+        plugin: str,
+        method: str,
+        what: str,
+        *,
+        exception: str = "",
+        frames: tuple[Frame, ...] = (),
+    ) -> None:
         super().__init__(f"{role} plugin {plugin}: {method} {what}")
         self.role = role
         self.plugin = plugin
         self.method = method
         self.what = what
+        self.exception = exception
+        self.frames = frames
+        self.seq = next(_SEQUENCE)
+
+    def traceback_record(self) -> dict[str, Any]:
+        """What the metrics' "traceback" holds: the plugin, the method, the exception's line
+        and its frames, innermost last."""
+        return {
+            "role": self.role,
+            "plugin": self.plugin,
+            "method": self.method,
+            "exception": self.exception,
+            "frames": [f.as_dict() for f in self.frames],
+        }
+
+    def traceback_text(self) -> str:
+        """The frames as Python prints them (innermost last), for stderr."""
+        lines = [f"{self.role} plugin {self.plugin}: {self.method} raised {self.exception}"]
+        for f in self.frames:
+            lines.append(f'  File "{f.file}", line {f.line}, in {f.function}')
+            if f.code:
+                lines.append(f"    {f.code}")
+        return "\n".join(lines)
+
+
+def _frames(exc: BaseException) -> tuple[Frame, ...]:
+    """The innermost MAX_FRAMES frames of `exc`, without the wrapper's own (this file)."""
+    here = os.path.normcase(os.path.abspath(__file__))
+    entries = [
+        e
+        for e in traceback.extract_tb(exc.__traceback__)
+        if os.path.normcase(os.path.abspath(e.filename)) != here
+    ]
+    return tuple(
+        Frame(e.filename, e.lineno or 0, e.name, (e.line or "").strip())
+        for e in entries[-MAX_FRAMES:]
+    )
 
 
 def _one_line(exc: BaseException) -> str:
@@ -238,6 +309,17 @@ def _one_line(exc: BaseException) -> str:
     if len(text) > 200:
         text = text[:197] + "..."
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def raised(role: str, plugin: str, method: str, exc: BaseException) -> PluginError:
+    """The PluginError of an exception (SystemExit included) a plugin raised in `method`."""
+    line = _one_line(exc)
+    return PluginError(role, plugin, method, f"raised {line}", exception=line, frames=_frames(exc))
+
+
+# What a plugin call lets through: Ctrl-C (the command's own handling of it). SystemExit
+# and every other exception a plugin raises is its failure: status plugin_error.
+PASS_THROUGH = (KeyboardInterrupt,)
 
 
 def missing_members(
@@ -265,6 +347,56 @@ def missing_members(
     return missing
 
 
+# How the loop calls each protocol method: the names of the arguments it passes,
+# positionally (docs/plugins.md).
+CONTROLLER_CALLS = {"reset": ("u0",), "__call__": ("t", "belief", "ref")}
+ESTIMATOR_CALLS = {"reset": ("x0", "P0"), "predict": ("u", "dt"), "update": ("z", "idx")}
+# Members read as values after each call: a property or an attribute, never a method.
+VALUE_MEMBERS = ("belief", "info", "diagnostics")
+
+
+def signature_problems(obj: object, calls: Mapping[str, tuple[str, ...]]) -> list[str]:
+    """What keeps `obj` from being called as the loop calls it (nothing is called).
+
+    Each method must accept the loop's positional arguments (`inspect.signature(...).bind`);
+    a class in place of an instance, and a `belief`, `info` or `diagnostics` defined as a
+    method (the loop reads them as values), are refused too. A callable without a signature
+    (a builtin) is taken as it is.
+    """
+    if isinstance(obj, type):
+        name = obj.__name__
+        return [f"it is the class {name}, not an instance (return {name}(...) from the factory)"]
+    problems = []
+    for method, args in calls.items():
+        try:
+            fn: Any = obj if method == "__call__" else getattr(obj, method)
+            sig = inspect.signature(fn)
+        except (TypeError, ValueError, AttributeError):
+            continue
+        except BaseException as exc:  # noqa: BLE001 - a property of the plugin's that exits
+            if isinstance(exc, PASS_THROUGH):
+                raise
+            problems.append(f"{method}: looking it up raised {_one_line(exc)}")
+            continue
+        try:
+            sig.bind(*args)
+        except TypeError as exc:
+            problems.append(
+                f"{method}{sig} cannot be called as {method}({', '.join(args)}) ({exc})"
+            )
+    for name in VALUE_MEMBERS:
+        try:
+            member = inspect.getattr_static(obj, name)
+        except AttributeError:
+            continue
+        if isinstance(member, types.FunctionType | staticmethod | classmethod):
+            problems.append(
+                f"{name} is a method; the harness reads it as a value: make it a @property "
+                "or an attribute"
+            )
+    return problems
+
+
 # ---------------------------------------------------------------------------
 # Loading "module:attribute"
 
@@ -273,8 +405,8 @@ def load_factory(spec: str, *, where: str) -> Callable[..., Any]:
     """The callable that `spec` ("package.module:attribute[.attribute]") names.
 
     `where` prefixes every error: "<file>: controller.factory". Raises ScenarioError
-    (one line) when the module cannot be imported, the attribute is missing, or it is
-    not callable.
+    (one line) when the module cannot be imported (an exception or sys.exit at its import
+    included), the attribute is missing, or it is not callable.
     """
     module_name, sep, attr_path = spec.partition(":")
     if not sep or not module_name.strip() or not attr_path.strip():
@@ -291,7 +423,9 @@ def load_factory(spec: str, *, where: str) -> Callable[..., Any]:
         raise ScenarioError(
             f"{where}: importing {module_name!r} failed: {_one_line(exc)}"
         ) from None
-    except Exception as exc:  # a syntax error or any exception at the module's import
+    except BaseException as exc:  # a syntax error, any exception or sys.exit at its import
+        if isinstance(exc, PASS_THROUGH):
+            raise
         raise ScenarioError(
             f"{where}: importing {module_name!r} failed: {_one_line(exc)}"
         ) from None
@@ -314,7 +448,9 @@ def load_factory(spec: str, *, where: str) -> Callable[..., Any]:
 def _call_factory(factory: Callable[..., Any], ctx: object, *, spec: str, where: str) -> Any:
     try:
         return factory(ctx)
-    except Exception as exc:
+    except BaseException as exc:  # sys.exit in the factory is a failure to build too
+        if isinstance(exc, PASS_THROUGH):
+            raise
         raise ScenarioError(f"{where}: {spec!r} raised {_one_line(exc)}") from None
 
 
@@ -323,6 +459,15 @@ def _require(obj: object, missing: list[str], *, role: str, spec: str, where: st
         raise ScenarioError(
             f"{where}: {spec!r} returned a {type(obj).__name__} without "
             f"{', '.join(missing)} (the {role} protocol of unimoto.harness.plugins)"
+        )
+
+
+def _conform(obj: object, calls: Mapping[str, tuple[str, ...]], *, spec: str, where: str) -> None:
+    problems = signature_problems(obj, calls)
+    if problems:
+        raise ScenarioError(
+            f"{where}: {spec!r} returned a {type(obj).__name__} whose {problems[0]} "
+            "(docs/plugins.md)"
         )
 
 
@@ -337,11 +482,19 @@ def read_diagnostics(raw: object, *, role: str, plugin: str) -> dict[str, float]
     if not isinstance(raw, Mapping):
         raise PluginError(role, plugin, "diagnostics", f"is a {type(raw).__name__}, not a mapping")
     out: dict[str, float] = {}
-    for key, value in raw.items():
+    try:
+        items = list(raw.items())
+    except BaseException as exc:
+        if isinstance(exc, PASS_THROUGH):
+            raise
+        raise raised(role, plugin, "diagnostics", exc) from exc
+    for key, value in items:
         if not isinstance(key, str) or not _DIAG_NAME.match(key):
             raise PluginError(
                 role, plugin, "diagnostics", f"name {key!r} is not letters, digits and _"
             )
+        if isinstance(value, complex | np.complexfloating):
+            raise PluginError(role, plugin, "diagnostics", f"[{key!r}] is complex, not real")
         try:
             out[key] = float(value)
         except (TypeError, ValueError):
@@ -383,14 +536,124 @@ class DiagnosticSeries:
 
 
 # ---------------------------------------------------------------------------
-# The wrappers the loop drives
+# What a plugin is handed: copies it cannot write into
 
 
-class ControllerPlugin:
+def read_only(a: object) -> FloatArray:
+    """A float64 copy of `a` that cannot be written (writing raises ValueError)."""
+    out = np.array(a, dtype=np.float64)
+    out.flags.writeable = False
+    return out
+
+
+def read_only_belief(b: Belief) -> Belief:
+    """A copy of `b` whose arrays cannot be written: what a controller plugin is handed.
+
+    With no estimator the loop's belief holds the true state and the recorded velocity;
+    a plugin writing into them would change the run's record, so it gets this copy.
+    """
+    vel = None if b.velocity is None else read_only(b.velocity)
+    return Belief(read_only(b.x), read_only(b.P), vel)
+
+
+def _real_vector(raw: object, m: int) -> tuple[FloatArray | None, str]:
+    """(raw as an (m,) float64 copy, "") or (None, why it is not one)."""
+    try:
+        a = np.asarray(raw)
+    except Exception as exc:  # a ragged list, an object whose __array__ raises
+        return None, f"returned a {type(raw).__name__} that is not an array ({_one_line(exc)})"
+    if a.dtype.kind not in "fiu":
+        what = {"c": "complex", "O": "object", "b": "boolean"}.get(a.dtype.kind, str(a.dtype))
+        return None, f"returned {what} values (dtype {a.dtype}), not real numbers"
+    if a.shape != (m,):
+        return None, f"returned shape {a.shape}, expected ({m},)"
+    return np.array(a, dtype=np.float64), ""
+
+
+# Tolerances of the covariance check: |P - P'| <= SYMMETRY_RTOL * max|P|, and P plus
+# PSD_RTOL * max|diag P| on its diagonal has a Cholesky factor (P >= 0 to rounding).
+SYMMETRY_RTOL = 1e-8
+PSD_RTOL = 1e-9
+
+
+def covariance_problem(P: object, n: int) -> str:
+    """Why P is not an (n x n) real symmetric positive semidefinite covariance ("" if it is)."""
+    a = np.asarray(P)
+    if a.dtype.kind not in "fiu":
+        return f"covariance P has dtype {a.dtype}, not real numbers"
+    if a.shape != (n, n):
+        return f"covariance P has shape {a.shape}, expected ({n}, {n})"
+    a = np.asarray(a, dtype=np.float64)
+    if not np.all(np.isfinite(a)):
+        return "covariance P is not finite"
+    scale = float(np.max(np.abs(a))) if a.size else 0.0
+    asym = float(np.max(np.abs(a - a.T))) if a.size else 0.0
+    if asym > SYMMETRY_RTOL * scale:
+        return f"covariance P is not symmetric (max |P - P'| = {asym:.3g}, max |P| = {scale:.3g})"
+    sym = 0.5 * (a + a.T)
+    jitter = PSD_RTOL * float(np.max(np.abs(np.diag(sym)))) + 1e-300
+    try:
+        np.linalg.cholesky(sym + jitter * np.eye(n))
+    except np.linalg.LinAlgError:
+        low = float(np.linalg.eigvalsh(sym)[0])
+        return f"covariance P is not positive semidefinite (smallest eigenvalue {low:.3g})"
+    return ""
+
+
+# ---------------------------------------------------------------------------
+# The wrappers the loop drives: every protection of the harness against a plugin is here
+
+
+class _Wrapper:
+    """What both wrappers share: the name, the record, and the first error of a run."""
+
+    role = ""
+
+    def __init__(self, obj: object, *, name: str, record: Mapping[str, Any] | None) -> None:
+        self.obj = obj
+        self.name = name
+        self.record: dict[str, Any] = dict(record or {"object": name})
+        self._has_diag = _has(obj, "diagnostics")
+        self.last_diagnostics: dict[str, float] = {}
+        # The first PluginError of this run (its traceback goes into the metrics).
+        self.error: PluginError | None = None
+
+    def _keep(self, err: PluginError) -> PluginError:
+        if self.error is None:
+            self.error = err
+        return err
+
+    def _fail(self, method: str, what: str) -> PluginError:
+        return self._keep(PluginError(self.role, self.name, method, what))
+
+    def _raised(self, method: str, exc: BaseException) -> PluginError:
+        return self._keep(raised(self.role, self.name, method, exc))
+
+    def _call(self, method: str, call: Callable[[], Any]) -> Any:
+        """call(), with any exception it raises (SystemExit too) as a PluginError."""
+        try:
+            return call()
+        except BaseException as exc:
+            if isinstance(exc, PASS_THROUGH):
+                raise
+            raise self._raised(method, exc) from exc
+
+    def _read_diagnostics(self) -> None:
+        if self._has_diag:
+            raw = self._call("diagnostics", lambda: self.obj.diagnostics)  # type: ignore[attr-defined]
+            try:
+                self.last_diagnostics = read_diagnostics(raw, role=self.role, plugin=self.name)
+            except PluginError as err:
+                raise self._keep(err) from None
+
+
+class ControllerPlugin(_Wrapper):
     """A controller plugin behind the harness's Controller protocol (controllers/base.py).
 
-    Each call is checked: an exception, an input of the wrong shape or diagnostics that
-    are not numbers become a PluginError naming the plugin and the method.
+    Each call is checked: an exception (SystemExit included), an input that is not a real
+    (m,) vector, or diagnostics that are not numbers become a PluginError naming the plugin
+    and the method. The plugin is handed read-only copies (u0, the belief), so it cannot
+    change what the harness records.
     record: what the metrics say of the plugin ({"factory": ..., "params": ...}, or
     {"object": "module.Type"} for an object passed from Python).
     """
@@ -405,52 +668,40 @@ class ControllerPlugin:
         n_inputs: int,
         record: Mapping[str, Any] | None = None,
     ) -> None:
-        self.obj = obj
-        self.name = name
-        self.record: dict[str, Any] = dict(record or {"object": name})
+        super().__init__(obj, name=name, record=record)
+        self.obj: PluginController = obj
         self._m = n_inputs
         self._has_info = _has(obj, "info")
-        self._has_diag = _has(obj, "diagnostics")
         self.info = StepInfo()
-        self.last_diagnostics: dict[str, float] = {}
-
-    def _fail(self, method: str, what: str) -> PluginError:
-        return PluginError(self.role, self.name, method, what)
 
     def reset(self, u0: FloatArray) -> None:
-        try:
-            self.obj.reset(u0)
-        except Exception as exc:
-            raise self._fail("reset", f"raised {_one_line(exc)}") from exc
+        self.error = None
+        u0_view = read_only(u0)
+        self._call("reset", lambda: self.obj.reset(u0_view))
         self.info = StepInfo()
         self.last_diagnostics = {}
 
     def __call__(self, t: float, belief: Belief, ref: Reference) -> FloatArray:
-        try:
-            raw = self.obj(t, belief, ref)
-            u = np.asarray(raw, dtype=np.float64)
-        except Exception as exc:
-            raise self._fail("__call__", f"raised {_one_line(exc)}") from exc
-        if u.shape != (self._m,):
-            raise self._fail("__call__", f"returned shape {u.shape}, expected ({self._m},)")
+        view = read_only_belief(belief)
+        raw = self._call("__call__", lambda: self.obj(t, view, ref))
+        u, why = _real_vector(raw, self._m)
+        if u is None:
+            raise self._fail("__call__", why)
         if self._has_info:
-            try:
-                info = self.obj.info  # type: ignore[attr-defined]
-            except Exception as exc:
-                raise self._fail("info", f"raised {_one_line(exc)}") from exc
+            info = self._call("info", lambda: self.obj.info)  # type: ignore[attr-defined]
             self.info = _as_step_info(info)
-        if self._has_diag:
-            try:
-                raw_diag = self.obj.diagnostics  # type: ignore[attr-defined]
-            except Exception as exc:
-                raise self._fail("diagnostics", f"raised {_one_line(exc)}") from exc
-            self.last_diagnostics = read_diagnostics(raw_diag, role=self.role, plugin=self.name)
+        self._read_diagnostics()
         return u
 
 
-class EstimatorPlugin:
-    """An estimator plugin behind the harness's Estimator protocol (estimators/base.py);
-    checked and recorded as ControllerPlugin is."""
+class EstimatorPlugin(_Wrapper):
+    """An estimator plugin behind the harness's Estimator protocol (estimators/base.py).
+
+    Checked and recorded as ControllerPlugin is; each Belief it returns must have x of
+    shape (n,), real, and (while x is finite) a covariance P that is (n x n), finite,
+    symmetric and positive semidefinite (`covariance_problem`), else a PluginError. Its
+    inputs are read-only copies, and the loop gets a read-only copy of its Belief.
+    """
 
     role = "estimator"
 
@@ -462,48 +713,48 @@ class EstimatorPlugin:
         n_states: int,
         record: Mapping[str, Any] | None = None,
     ) -> None:
-        self.obj = obj
-        self.name = name
-        self.record: dict[str, Any] = dict(record or {"object": name})
+        super().__init__(obj, name=name, record=record)
+        self.obj: PluginEstimator = obj
         self._n = n_states
-        self._has_diag = _has(obj, "diagnostics")
-        self.last_diagnostics: dict[str, float] = {}
 
     def _checked(self, method: str, call: Callable[[], object]) -> Belief:
-        try:
-            b = call()
-        except Exception as exc:
-            raise PluginError(self.role, self.name, method, f"raised {_one_line(exc)}") from exc
+        b = self._call(method, call)
         if not isinstance(b, Belief):
-            raise PluginError(
-                self.role, self.name, method, f"returned a {type(b).__name__}, not a Belief"
-            )
-        if np.shape(b.x) != (self._n,):
-            raise PluginError(
-                self.role,
-                self.name,
+            raise self._fail(method, f"returned a {type(b).__name__}, not a Belief")
+        n = self._n
+        x = np.asarray(b.x)
+        if x.dtype.kind not in "fiu" or x.shape != (n,):
+            raise self._fail(
                 method,
-                f"returned a belief of shape {np.shape(b.x)}, expected ({self._n},)",
+                f"returned a belief x of shape {x.shape} and dtype {x.dtype}, expected ({n},) real",
             )
-        if self._has_diag:
-            try:
-                raw = self.obj.diagnostics  # type: ignore[attr-defined]
-            except Exception as exc:
-                raise PluginError(
-                    self.role, self.name, "diagnostics", f"raised {_one_line(exc)}"
-                ) from exc
-            self.last_diagnostics = read_diagnostics(raw, role=self.role, plugin=self.name)
-        return b
+        if np.all(np.isfinite(x)):  # a non-finite estimate is the loop's: status diverged
+            why = covariance_problem(b.P, n)
+            if why:
+                raise self._fail(method, f"returned a belief whose {why}")
+        vel = b.velocity
+        if vel is not None:
+            v = np.asarray(vel)
+            if v.dtype.kind not in "fiu" or v.shape != (2,):
+                raise self._fail(method, f"returned a belief velocity of shape {v.shape}")
+        self._read_diagnostics()
+        return read_only_belief(b) if np.asarray(b.P).shape == (n, n) else b
 
     def reset(self, x0: FloatArray, P0: FloatArray) -> Belief:
+        self.error = None
         self.last_diagnostics = {}
-        return self._checked("reset", lambda: self.obj.reset(x0, P0))
+        x0_view, P0_view = read_only(x0), read_only(P0)
+        return self._checked("reset", lambda: self.obj.reset(x0_view, P0_view))
 
     def predict(self, u: FloatArray, dt: float) -> Belief:
-        return self._checked("predict", lambda: self.obj.predict(u, dt))
+        u_view = read_only(u)
+        return self._checked("predict", lambda: self.obj.predict(u_view, float(dt)))
 
     def update(self, z: FloatArray, idx: FloatArray) -> Belief:
-        return self._checked("update", lambda: self.obj.update(z, idx))
+        z_view = read_only(z)
+        idx_view: Any = np.array(idx, dtype=np.intp)  # integer indices into the state
+        idx_view.flags.writeable = False
+        return self._checked("update", lambda: self.obj.update(z_view, idx_view))
 
     @property
     def belief(self) -> Belief:
@@ -551,10 +802,13 @@ def wrap_controller(
     where: str,
     record: Mapping[str, Any] | None = None,
 ) -> ControllerPlugin:
-    """Check `obj` against PluginController and wrap it; ScenarioError when it lacks a method."""
+    """Check `obj` against PluginController (members and signatures) and wrap it;
+    ScenarioError (one line) when it lacks a method or one cannot be called as the loop
+    calls it."""
     _require(
         obj, missing_members(obj, CONTROLLER_METHODS), role="controller", spec=name, where=where
     )
+    _conform(obj, CONTROLLER_CALLS, spec=name, where=where)
     return ControllerPlugin(obj, name=name, n_inputs=n_inputs, record=record)  # type: ignore[arg-type]
 
 
@@ -566,9 +820,12 @@ def wrap_estimator(
     where: str,
     record: Mapping[str, Any] | None = None,
 ) -> EstimatorPlugin:
-    """Check `obj` against PluginEstimator and wrap it; ScenarioError when it lacks a member."""
+    """Check `obj` against PluginEstimator (members and signatures) and wrap it;
+    ScenarioError (one line) when it lacks a member or a method cannot be called as the
+    loop calls it."""
     missing = missing_members(obj, ESTIMATOR_METHODS, ESTIMATOR_ATTRIBUTES)
     _require(obj, missing, role="estimator", spec=name, where=where)
+    _conform(obj, ESTIMATOR_CALLS, spec=name, where=where)
     return EstimatorPlugin(obj, name=name, n_states=n_states, record=record)  # type: ignore[arg-type]
 
 

@@ -19,10 +19,13 @@ from __future__ import annotations
 
 import json
 import signal
+import sys
 import time
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,9 +42,77 @@ from unimoto.harness.output.atomic import (
 )
 from unimoto.harness.output.provenance import fingerprint
 from unimoto.harness.plants.cache import PlantCache
-from unimoto.harness.scenario import Scenario, to_yaml
+from unimoto.harness.scenario import MAX_NAME, Scenario, one_line, to_yaml
 from unimoto.models.base import FloatArray
 from unimoto.models.errors import EstimatorError, ScenarioError
+
+if TYPE_CHECKING:
+    from unimoto.harness.plugins import PluginError
+
+
+class ArraysView(Mapping[str, np.ndarray]):
+    """A run's arrays, read-only: a mapping from each array's name to a view that cannot be
+    written (writing raises ValueError); iterating gives the names.
+
+    The names are those of unimoto.harness.output.arrays.RunArrays that hold an array in
+    this run (t, x, x_ref, u, u_ref, vel, rho_used, solve_us, feasible, singular; x_hat,
+    vel_hat, P_hat, ... where they apply). Every field is also an attribute: `a.x` is
+    `a["x"]`, a field that does not apply is None (`a.x_hat` without an estimator), and
+    the non-array fields (state_names, input_names, angle_states, body_names, geoms) are
+    there as they are. `diagnostics` is a read-only mapping of the plugins' series.
+    `copy()` gives a writable RunArrays of copies.
+    """
+
+    __slots__ = ("_arrays", "_views", "diagnostics")
+
+    def __init__(self, arrays: RunArrays) -> None:
+        self._arrays = arrays
+        views: dict[str, np.ndarray] = {}
+        for name, value in vars(arrays).items():
+            if isinstance(value, np.ndarray):
+                views[name] = _frozen_view(value)
+        self._views = views
+        self.diagnostics: Mapping[str, np.ndarray] = MappingProxyType(
+            {k: _frozen_view(v) for k, v in arrays.diagnostics.items()}
+        )
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._views[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._views)
+
+    def __len__(self) -> int:
+        return len(self._views)
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__"):
+            raise AttributeError(name)
+        views = object.__getattribute__(self, "_views")
+        if name in views:
+            return views[name]
+        arrays = object.__getattribute__(self, "_arrays")
+        if name in vars(arrays):
+            value = getattr(arrays, name)
+            if isinstance(value, list):  # geoms: the scene, as a tuple
+                return tuple(value)
+            return value  # None for an array that does not apply, or immutable metadata
+        raise AttributeError(f"the run's arrays have no {name!r}")
+
+    def __repr__(self) -> str:
+        return f"ArraysView({', '.join(self._views)})"
+
+    def copy(self) -> RunArrays:
+        """A writable RunArrays holding copies of every array."""
+        import copy
+
+        return copy.deepcopy(self._arrays)
+
+
+def _frozen_view(a: np.ndarray) -> np.ndarray:
+    v = a.view()
+    v.flags.writeable = False
+    return v
 
 
 @dataclass(frozen=True)
@@ -52,15 +123,15 @@ class Outcome:
       late_rmse, ...; figures that are not finite are None.
     json_path, rrd_path, npz_path: the three files written, or None when the run wrote
       nothing (out_dir None).
-    arrays: the run's float64 arrays (unimoto.harness.output.arrays.RunArrays); the
-      properties below are its main ones, N samples at the control steps.
+    arrays: the run's float64 arrays as a read-only mapping (ArraysView): name -> array,
+      N samples at the control steps; the properties below are its main ones.
     """
 
     metrics: dict[str, Any]
     json_path: Path | None
     rrd_path: Path | None
     npz_path: Path | None
-    arrays: RunArrays = field(repr=False)
+    arrays: ArraysView = field(repr=False)
 
     @property
     def status(self) -> str:
@@ -75,35 +146,35 @@ class Outcome:
     @property
     def t(self) -> FloatArray:
         """(N,) simulated time [s]."""
-        return self.arrays.t
+        return self.arrays["t"]
 
     @property
     def x(self) -> FloatArray:
         """(N x n) true state, in the model's state order (`state_names`)."""
-        return self.arrays.x
+        return self.arrays["x"]
 
     @property
     def x_ref(self) -> FloatArray:
         """(N x n) reference state."""
-        return self.arrays.x_ref
+        return self.arrays["x_ref"]
 
     @property
     def x_hat(self) -> FloatArray | None:
         """(N x n) the estimator's estimate, None when none runs."""
-        return self.arrays.x_hat
+        return self.arrays.get("x_hat")
 
     @property
     def u(self) -> FloatArray:
         """(N x m) applied input, held from t[k] to t[k+1] (`input_names`)."""
-        return self.arrays.u
+        return self.arrays["u"]
 
     @property
     def state_names(self) -> tuple[str, ...]:
-        return self.arrays.state_names
+        return tuple(self.arrays.state_names)
 
     @property
     def input_names(self) -> tuple[str, ...]:
-        return self.arrays.input_names
+        return tuple(self.arrays.input_names)
 
 
 def run(
@@ -126,10 +197,18 @@ def run(
     controller / estimator: an object to use in place of the scenario's (a plugin passed
     from Python, unimoto.harness.plugins' protocols); the scenario still fixes the rest
     (for an estimator object, the sensors of `estimator.measure`, which must not be
-    kind none).
+    kind none). Such a run is not the scenario's own: its name, and the stem of its
+    files, is `object_run_name` (NAME+Type), so it never overwrites the built-in run's.
+
+    A plugin that fails ends the run with status plugin_error; when it raised, its
+    innermost frames go into the metrics' "traceback" and to stderr.
     """
+    where = source or scenario.name or "run"
+    if controller is not None or estimator is not None:
+        scenario = scenario.model_copy(
+            update={"name": object_run_name(scenario.name or "run", controller, estimator)}
+        )
     name = scenario.name or "run"
-    where = source or name
     paths = None
     if out_dir is not None:
         check_out_dir(out_dir)
@@ -139,7 +218,7 @@ def run(
         setup = build(scenario, plants, source=where)
         _check_start(scenario, setup)
     except (ValueError, EstimatorError) as exc:
-        raise ScenarioError(f"{where}: {exc}") from None
+        raise ScenarioError(one_line(f"{where}: {exc}")) from None
     _substitute(setup, controller, estimator, where=where)
     if paths is not None:
         assert out_dir is not None
@@ -157,10 +236,14 @@ def run(
     )
     scenario_yaml = to_yaml(scenario)
     metrics = _metrics(scenario, setup, loop, assessed.entries, paths, scenario_yaml, wall0)
+    error = plugin_error_of(setup) if loop.status == "plugin_error" else None
+    if error is not None and error.frames:
+        metrics["traceback"] = error.traceback_record()
+        print(f"unimoto: {error.traceback_text()}", file=sys.stderr)
     if paths is None:
         metrics["wall_time_s"] = time.perf_counter() - wall0
         metrics["timing"] = {"loop_s": loop.loop_wall_s, **loop.stage_s}
-        return Outcome(metrics_mod.clean(metrics), None, None, None, loop.arrays)
+        return Outcome(metrics_mod.clean(metrics), None, None, None, ArraysView(loop.arrays))
     return _write(paths, loop, metrics, assessed.series, scenario_yaml, wall0)
 
 
@@ -210,7 +293,7 @@ def _warnings(scenario: Scenario, loop: LoopResult) -> list[str]:
     if not (obs and obs["unobservable"]):
         return []
     names = ", ".join(obs["unobservable"])
-    chans = ", ".join(scenario.estimator.measure)
+    chans = ", ".join(getattr(scenario.estimator, "measure", ()))
     return [
         f"unobservable with measured channels [{chans}]: {names} "
         "(the observability matrix of the linearized model is rank deficient)"
@@ -244,7 +327,7 @@ def _write(
     metrics["timing"] = {"loop_s": loop.loop_wall_s, **loop.stage_s, "recording_s": rec_s}
     metrics = metrics_mod.clean(metrics)
     write_text_atomic(json_path, json.dumps(metrics, indent=2) + "\n")
-    return Outcome(metrics, json_path, rrd_path, npz_path, arrays)
+    return Outcome(metrics, json_path, rrd_path, npz_path, ArraysView(arrays))
 
 
 def _check_start(scn: Scenario, setup: Setup) -> None:
@@ -260,7 +343,7 @@ def _check_start(scn: Scenario, setup: Setup) -> None:
     if isinstance(est, HInfinityKF) and est.theta > 0.0:
         n = setup.model.n
         try:
-            est.reset(np.zeros(n), np.eye(n) * scn.estimator.initial_std**2)
+            est.reset(np.zeros(n), np.eye(n) * float(scn.estimator.initial_std) ** 2)
         except EstimatorError as exc:
             raise EstimatorError(f"estimator.theta: {exc}") from None
 
@@ -290,6 +373,36 @@ def _substitute(
             n_states=setup.model.n,
             where=f"{where}: estimator",
         )
+
+
+def object_run_name(name: str, controller: object | None, estimator: object | None) -> str:
+    """The name of a run of `name` with objects passed from Python in place of its
+    controller and/or estimator: NAME+ControllerType(+EstimatorType), the types' names
+    kept to ASCII letters, digits, '_' and '-', NAME cut so that the whole fits MAX_NAME
+    bytes."""
+
+    def tag(obj: object) -> str:
+        text = "".join(
+            c if (c.isascii() and c.isalnum()) or c in "_-" else "_" for c in type(obj).__name__
+        )
+        return (text.strip("_") or "object")[:60]
+
+    suffix = "".join(f"+{tag(o)}" for o in (controller, estimator) if o is not None)
+    while name[1:] and len((name + suffix).encode("utf-8", "surrogatepass")) > MAX_NAME:
+        name = name[:-1]
+    return name + suffix
+
+
+def plugin_error_of(setup: Setup) -> PluginError | None:
+    """The first PluginError the run's plugin wrappers kept (None when none did)."""
+    from unimoto.harness.plugins import ControllerPlugin, EstimatorPlugin
+
+    errors = [
+        part.error
+        for part in (setup.controller, setup.estimator)
+        if isinstance(part, ControllerPlugin | EstimatorPlugin) and part.error is not None
+    ]
+    return min(errors, key=lambda e: e.seq) if errors else None
 
 
 def _plugin_records(setup: Setup, arrays: RunArrays) -> dict[str, Any]:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import re
 import unicodedata
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -52,6 +53,16 @@ MAX_NAME = 200
 MAX_PHYSICS_STEPS_PER_CONTROL = 1000
 # Relative slack of the whole-number checks of time (float rounding of 0.01 / 0.001).
 _EXACT = 1e-9
+# Size of a path [m]: below 1 cm a path's curvature at the slowest speed asks for turn
+# rates no vehicle has; above 10 km the splines' tables (sampled per metre) overflow.
+SIZE_MIN, SIZE_MAX = 0.01, 1e4
+# Waypoints [m] and the start's offset (initial_error, in each state's unit) and the
+# motorcycle's payload position [m]: beyond these a number is a typo, not a scenario.
+WAYPOINT_REACH = 1e5
+INITIAL_ERROR_MAX = 1e3
+PAYLOAD_REACH = 2.0
+# Standard deviation of the input noise, in each input's unit.
+INPUT_NOISE_MAX = 1e3
 
 
 def _not_bool(v: Any) -> Any:
@@ -122,7 +133,15 @@ class PlantConfig(_Strict):
     controller (it moves the centre of mass up and back; mass_scale does not)."""
     payload_pos: tuple[Num, Num, Num] = (0.35, 0.0, 0.6)
     """Motorcycle only: the load's centre [m] in the frame: x forward from the rear axle,
-    y left, z up from the axle (the default: above the seat, 0.9 m above the ground)."""
+    y left, z up from the axle (the default: above the seat, 0.9 m above the ground);
+    each coordinate within PAYLOAD_REACH of the axle."""
+
+    @field_validator("payload_pos")
+    @classmethod
+    def _reach(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if any(abs(c) > PAYLOAD_REACH for c in v):
+            raise ValueError(f"each coordinate must lie within {PAYLOAD_REACH:g} m of the axle")
+        return v
 
 
 class ReferenceConfig(_Strict):
@@ -131,15 +150,23 @@ class ReferenceConfig(_Strict):
     motorcycle: lane_change | circle | slalom | overtake | waypoints."""
     speed: Num = Field(1.0, gt=0.0, le=40.0)
     """Nominal speed along the path [m/s]."""
-    size: Num | None = Field(None, gt=0.0)
-    """Characteristic size [m] (circle radius, eight half-width, ...); None: the path's default."""
+    size: Num | None = Field(None, ge=SIZE_MIN, le=SIZE_MAX)
+    """Characteristic size [m] (circle radius, eight half-width, ...), SIZE_MIN..SIZE_MAX;
+    None: the path's default."""
     waypoints: list[tuple[Num, Num]] | None = None
-    """With path: waypoints, the [x, y] points [m] smoothed into a C2 curve."""
+    """With path: waypoints, the [x, y] points [m] smoothed into a C2 curve; each
+    coordinate within WAYPOINT_REACH of the origin."""
 
     @model_validator(mode="after")
     def _waypoints_given(self) -> ReferenceConfig:
         if self.path == "waypoints" and (self.waypoints is None or len(self.waypoints) < 2):
             raise ValueError("path 'waypoints' needs reference.waypoints with at least 2 points")
+        for i, p in enumerate(self.waypoints or []):
+            if abs(p[0]) > WAYPOINT_REACH or abs(p[1]) > WAYPOINT_REACH:
+                raise ValueError(
+                    f"reference.waypoints.{i}: each coordinate must lie within "
+                    f"{WAYPOINT_REACH:g} m of the origin"
+                )
         return self
 
 
@@ -157,43 +184,11 @@ def _factory_syntax(v: str) -> str:
 PluginFactory = Annotated[str, AfterValidator(_factory_syntax)]
 
 
-def _check_plugin_keys(role: str, kind: str, factory: str | None, params: dict[str, Any]) -> None:
-    """factory with kind plugin and only then; params only with a factory."""
-    if kind == "plugin" and factory is None:
-        raise ValueError(f"{role}.kind plugin needs {role}.factory ('package.module:attribute')")
-    if kind != "plugin" and factory is not None:
-        raise ValueError(f"{role}.factory is for {role}.kind plugin, not {kind}")
-    if kind != "plugin" and params:
-        raise ValueError(f"{role}.params is for {role}.kind plugin, not {kind}")
+class _ControllerBase(_Strict):
+    """What every controller kind has: its rate, and the model it is designed on."""
 
-
-class ControllerConfig(_Strict):
-    kind: Literal["hinf", "flatness", "lqr", "none", "plugin"] = "hinf"
-    """hinf: nonlinear H-infinity (Sect. 7.2.4); flatness: Sect. 7.3.2; lqr: rho -> infinity;
-    none: no feedback, inputs held at the reference's feedforward; plugin: the object that
-    `factory` returns (unimoto.harness.plugins)."""
-    factory: PluginFactory | None = None
-    """With kind plugin: "package.module:attribute", a callable importable where the run
-    runs, called with a ControllerContext (unimoto.harness.plugins)."""
-    params: dict[str, Any] = Field(default_factory=dict)
-    """With kind plugin: free-form parameters handed to the factory (ctx.params)."""
     rate_hz: Num = Field(100.0, gt=0.0, le=10000.0)
-    r: Num = Field(0.1, gt=0.0)
-    """Input weight r of eq. 7.15."""
-    rho: Num = Field(10.0, gt=0.0)
-    """Attenuation level rho of eq. 7.15."""
-    q: list[Num] | None = None
-    """Diagonal of Q in the model's state order; None: the vehicle's default."""
-    feedforward: bool = True
-    """False: the literal law u = -(1/r) B'P e of eq. 7.27 (no reference feedforward)."""
-    on_infeasible: Literal["error", "hold", "raise_rho"] = "raise_rho"
-    rho_margin: Num = Field(1.5, ge=1.0)
-    """raise_rho uses the smallest feasible rho times this margin."""
-    solver: Literal["fast", "scipy"] = "fast"
-    poles: tuple[Num, Num] = (-2.0, -3.0)
-    """Flatness only: closed-loop poles of each double integrator (eq. 7.55) [1/s]."""
-    xi_min: Num = Field(0.1, gt=0.0)
-    """Flatness only: smallest |xi| [m/s] before the singularity guard clamps it."""
+    """Control rate [Hz]: the input is held for 1 / rate_hz seconds."""
     model_terms: list[Literal["gyroscopic", "crown", "lean_steer"]] = Field(default_factory=list)
     """Motorcycle on the MuJoCo plant only: terms added to the seed's point-mass model for
     the controller, the filter and the reference. gyroscopic: the wheels' spin torque
@@ -202,68 +197,271 @@ class ControllerConfig(_Strict):
     lean_steer: curvature tan(delta) / (p cos(phi)). Empty (the default): the seed's
     corrected model."""
 
+
+# Bounds of the Riccati weights: beyond them 1/r, 1/rho^2 or q alone spans more than 12
+# orders of magnitude of the equation's terms (Q ~ 1..10, B'B ~ 1), where no solver
+# returns a P worth checking and 1/rho^2 may underflow to 0 or overflow (rho = 1e-300).
+R_MIN, R_MAX = 1e-6, 1e6
+RHO_MIN, RHO_MAX = 1e-3, 1e6
+Q_MIN, Q_MAX = 1e-6, 1e6
+# Flatness poles [1/s]: slower than -1e-3 is no feedback within an hour; faster than -1e3 is
+# ten times any control rate the schema allows per pole pair at 100 Hz (the discrete loop
+# is unstable long before).
+POLE_MIN, POLE_MAX = -1e3, -1e-3
+
+
+class _RiccatiWeights(_ControllerBase):
+    r: Num = Field(0.1, ge=R_MIN, le=R_MAX)
+    """Input weight r of eq. 7.15 (bounds R_MIN..R_MAX)."""
+    q: list[Num] | None = None
+    """Diagonal of Q in the model's state order (each in Q_MIN..Q_MAX); None: the
+    vehicle's default."""
+    feedforward: bool = True
+    """False: the literal law u = -(1/r) B'P e of eq. 7.27 (no reference feedforward)."""
+    solver: Literal["fast", "scipy"] = "fast"
+
     @model_validator(mode="after")
-    def _check(self) -> ControllerConfig:
-        _check_plugin_keys("controller", self.kind, self.factory, self.params)
-        if self.q is not None and any(not (v > 0.0 and math.isfinite(v)) for v in self.q):
-            raise ValueError("controller.q entries must be positive and finite")
-        if any(p >= 0.0 for p in self.poles):
-            raise ValueError("controller.poles must be negative")
+    def _check_q(self) -> _RiccatiWeights:
+        if self.q is not None and any(not (Q_MIN <= v <= Q_MAX) for v in self.q):
+            raise ValueError(f"controller.q entries must lie in [{Q_MIN:g}, {Q_MAX:g}]")
         return self
 
 
-class EstimatorConfig(_Strict):
-    kind: Literal["none", "ekf", "dkf", "hinf", "ukf", "plugin"] = "none"
-    """none: the controller sees the true state; plugin: the object that `factory` returns."""
-    factory: PluginFactory | None = None
-    """With kind plugin: "package.module:attribute", called with an EstimatorContext."""
+class HinfControllerConfig(_RiccatiWeights):
+    """kind hinf: the nonlinear H-infinity controller of Sect. 7.2.4."""
+
+    kind: Literal["hinf"] = "hinf"
+    rho: Num = Field(10.0, ge=RHO_MIN, le=RHO_MAX)
+    """Attenuation level rho of eq. 7.15 (bounds RHO_MIN..RHO_MAX)."""
+    on_infeasible: Literal["error", "hold", "raise_rho"] = "raise_rho"
+    rho_margin: Num = Field(1.5, ge=1.0, le=100.0)
+    """raise_rho uses the smallest feasible rho times this margin."""
+
+
+class LqrControllerConfig(_RiccatiWeights):
+    """kind lqr: the same design with rho -> infinity."""
+
+    kind: Literal["lqr"] = "lqr"
+    on_infeasible: Literal["error", "hold", "raise_rho"] = "raise_rho"
+    """error: end the run; hold or raise_rho (there is no rho to raise): keep the last P."""
+
+
+class FlatnessControllerConfig(_ControllerBase):
+    """kind flatness: the flatness-based controller of Sect. 7.3.2 (unicycle)."""
+
+    kind: Literal["flatness"] = "flatness"
+    poles: tuple[Num, Num] = (-2.0, -3.0)
+    """Closed-loop poles of each double integrator (eq. 7.55) [1/s], in POLE_MIN..POLE_MAX."""
+    xi_min: Num = Field(0.1, gt=0.0, le=40.0)
+    """Smallest |xi| [m/s] before the singularity guard clamps it."""
+
+    @model_validator(mode="after")
+    def _check_poles(self) -> FlatnessControllerConfig:
+        if any(not (POLE_MIN <= p <= POLE_MAX) for p in self.poles):
+            raise ValueError(
+                f"controller.poles must be negative, in [{POLE_MIN:g}, {POLE_MAX:g}] 1/s"
+            )
+        return self
+
+
+class NoControllerConfig(_ControllerBase):
+    """kind none: no feedback, the inputs held at the reference's feedforward."""
+
+    kind: Literal["none"] = "none"
+
+
+class PluginControllerConfig(_ControllerBase):
+    """kind plugin: the object that `factory` returns (unimoto.harness.plugins)."""
+
+    kind: Literal["plugin"] = "plugin"
+    factory: PluginFactory
+    """"package.module:attribute", a callable importable where the run runs, called with a
+    ControllerContext (unimoto.harness.plugins, docs/plugins.md)."""
     params: dict[str, Any] = Field(default_factory=dict)
-    """With kind plugin: free-form parameters handed to the factory (ctx.params)."""
+    """Free-form parameters handed to the factory (ctx.params)."""
+
+
+# Bounds of the estimator's numbers, in the unit of each state or channel (m, rad, m/s,
+# rad/s): a standard deviation beyond STD_MAX (1 km, 1000 rad) says nothing a filter can
+# use, and its square overflows nothing; below STD_MIN the covariance underflows to zero.
+STD_MIN, STD_MAX = 1e-6, 1e3
+NOISE_MIN = 1e-9
+PROCESS_VAR_MIN, PROCESS_VAR_MAX = 1e-12, 1e6
+
+
+class _EstimatorBase(_Strict):
+    """What every estimator kind but none has: the sensors and the initial uncertainty."""
+
     measure: list[str] = Field(default_factory=lambda: ["x", "y"])
     """Measured channels, by the model's state names; on the unicycle also its inputs:
     v (wheel odometry) and omega (yaw-rate gyro), used in the estimator's prediction."""
     noise_std: list[Num] = Field(default_factory=lambda: [0.02, 0.02])
-    """Standard deviation of each measured channel, in the channel's unit."""
+    """Standard deviation of each measured channel, in the channel's unit
+    (NOISE_MIN..STD_MAX)."""
     rate_hz: list[Num] | None = None
-    """Sample rate of each channel [Hz]; None: every control step."""
-    process_var: Num | list[Num] | None = None
-    """Process noise: variance per second of each state (one number, or one per state)
-    for ekf, hinf and ukf (0.1, their default, is the seed's 1e-3 per step at 100 Hz);
-    white-acceleration intensity [m^2/s^3] per axis for dkf (default 0.05).
-    None: the filter's default."""
-    theta: Num = Field(0.0, ge=0.0)
-    """H-infinity Kalman filter only: the theta of eq. 7.115."""
-    initial_std: Num = Field(0.5, gt=0.0)
-    """Initial standard deviation of every state of the estimate."""
+    """Sample rate of each channel [Hz]: controller.rate_hz divided by a whole number, at
+    least 1 / duration (one sample per run); None: every control step."""
+    initial_std: Num = Field(0.5, ge=STD_MIN, le=STD_MAX)
+    """Initial standard deviation of every state of the estimate (STD_MIN..STD_MAX)."""
 
     @model_validator(mode="after")
-    def _check(self) -> EstimatorConfig:
-        _check_plugin_keys("estimator", self.kind, self.factory, self.params)
+    def _check_sensors(self) -> _EstimatorBase:
         if len(self.noise_std) != len(self.measure):
             raise ValueError(
                 f"estimator.noise_std has {len(self.noise_std)} entries "
                 f"for {len(self.measure)} measured channels"
             )
-        if any(not (s > 0.0) for s in self.noise_std):
-            raise ValueError("estimator.noise_std entries must be positive")
+        if any(not (NOISE_MIN <= s <= STD_MAX) for s in self.noise_std):
+            raise ValueError(
+                f"estimator.noise_std entries must be positive, in [{NOISE_MIN:g}, {STD_MAX:g}]"
+            )
         if self.rate_hz is not None:
             if len(self.rate_hz) != len(self.measure):
                 raise ValueError("estimator.rate_hz needs one rate per measured channel")
             if any(not (r > 0.0) for r in self.rate_hz):
                 raise ValueError("estimator.rate_hz entries must be positive")
-        pv = self.process_var
-        if pv is not None and any(not (v > 0.0) for v in (pv if isinstance(pv, list) else [pv])):
-            raise ValueError("estimator.process_var must be positive")
         if len(set(self.measure)) != len(self.measure):
             raise ValueError("estimator.measure lists a channel twice")
         return self
+
+
+ProcessVar = Num | list[Num] | None
+
+
+def _check_process_var(pv: ProcessVar) -> None:
+    values = pv if isinstance(pv, list) else [] if pv is None else [pv]
+    if any(not (PROCESS_VAR_MIN <= v <= PROCESS_VAR_MAX) for v in values):
+        raise ValueError(
+            f"estimator.process_var must be positive, in [{PROCESS_VAR_MIN:g}, {PROCESS_VAR_MAX:g}]"
+        )
+
+
+class _FilterBase(_EstimatorBase):
+    process_var: ProcessVar = None
+    """Process noise: variance per second of each state (one number, or one per state)
+    for ekf, hinf and ukf (0.1, their default, is the seed's 1e-3 per step at 100 Hz);
+    white-acceleration intensity [m^2/s^3] per axis for dkf (default 0.05).
+    None: the filter's default. Bounds PROCESS_VAR_MIN..PROCESS_VAR_MAX."""
+
+    @model_validator(mode="after")
+    def _check_pv(self) -> _FilterBase:
+        _check_process_var(self.process_var)
+        return self
+
+
+class NoEstimatorConfig(_Strict):
+    """kind none: the controller sees the true state (no sensors, no filter)."""
+
+    kind: Literal["none"] = "none"
+
+    @property
+    def initial_std(self) -> float:
+        """No estimate, so no initial uncertainty: the default of the other kinds, for code
+        that reads it of any kind (not a key: kind none accepts none)."""
+        return float(_EstimatorBase.model_fields["initial_std"].default)
+
+
+class EkfConfig(_FilterBase):
+    """kind ekf: the extended Kalman filter."""
+
+    kind: Literal["ekf"] = "ekf"
+
+
+class DkfConfig(_FilterBase):
+    """kind dkf: the derivative-free Kalman filter on the flat outputs (unicycle)."""
+
+    kind: Literal["dkf"] = "dkf"
+
+
+class HinfKfConfig(_FilterBase):
+    """kind hinf: the H-infinity Kalman filter of eqs. 7.115-7.116."""
+
+    kind: Literal["hinf"] = "hinf"
+    theta: Num = Field(0.0, ge=0.0)
+    """The theta of eq. 7.115 (0: the Kalman filter)."""
+
+
+class UkfConfig(_FilterBase):
+    """kind ukf: the unscented Kalman filter."""
+
+    kind: Literal["ukf"] = "ukf"
+
+
+class PluginEstimatorConfig(_EstimatorBase):
+    """kind plugin: the object that `factory` returns (unimoto.harness.plugins)."""
+
+    kind: Literal["plugin"] = "plugin"
+    factory: PluginFactory
+    """"package.module:attribute", called with an EstimatorContext (docs/plugins.md)."""
+    params: dict[str, Any] = Field(default_factory=dict)
+    """Free-form parameters handed to the factory (ctx.params)."""
+
+
+def _default_kind(default: str) -> Callable[[Any], Any]:
+    """A section given as a mapping without `kind` takes the default kind."""
+
+    def fill(v: Any) -> Any:
+        if isinstance(v, dict) and "kind" not in v:
+            return {**v, "kind": default}
+        return v
+
+    return fill
+
+
+# One model per kind, told apart by `kind` (pydantic's discriminated union): a key of
+# another kind (controller.poles with kind hinf) is an unknown key.
+ControllerConfig = Annotated[
+    HinfControllerConfig
+    | LqrControllerConfig
+    | FlatnessControllerConfig
+    | NoControllerConfig
+    | PluginControllerConfig,
+    Field(discriminator="kind"),
+    BeforeValidator(_default_kind("hinf")),
+]
+EstimatorConfig = Annotated[
+    NoEstimatorConfig | EkfConfig | DkfConfig | HinfKfConfig | UkfConfig | PluginEstimatorConfig,
+    Field(discriminator="kind"),
+    BeforeValidator(_default_kind("none")),
+]
+# The model of each kind, per section (the order is the one error messages list).
+KINDS: dict[str, dict[str, type[_Strict]]] = {
+    "controller": {
+        "hinf": HinfControllerConfig,
+        "lqr": LqrControllerConfig,
+        "flatness": FlatnessControllerConfig,
+        "none": NoControllerConfig,
+        "plugin": PluginControllerConfig,
+    },
+    "estimator": {
+        "none": NoEstimatorConfig,
+        "ekf": EkfConfig,
+        "dkf": DkfConfig,
+        "hinf": HinfKfConfig,
+        "ukf": UkfConfig,
+        "plugin": PluginEstimatorConfig,
+    },
+}
+
+
+def kind_keys(section: str, kind: str) -> frozenset[str]:
+    """The keys that `section` (controller | estimator) of kind `kind` accepts."""
+    return frozenset(KINDS[section][kind].model_fields)
 
 
 class DisturbanceConfig(_Strict):
     """External disturbances of the true plant (the seed's Table 7.2)."""
 
     input_noise_std: list[Num] | None = None
-    """Per-input standard deviation of white noise added to the applied input (seeded)."""
+    """Per-input standard deviation of white noise added to the applied input (seeded),
+    in each input's unit, in [0, INPUT_NOISE_MAX]."""
+
+    @field_validator("input_noise_std")
+    @classmethod
+    def _bounded(cls, v: list[float] | None) -> list[float] | None:
+        if v is not None and any(not (0.0 <= s <= INPUT_NOISE_MAX) for s in v):
+            raise ValueError(f"entries must lie in [0, {INPUT_NOISE_MAX:g}]")
+        return v
 
 
 class Scenario(_Strict):
@@ -278,9 +476,10 @@ class Scenario(_Strict):
     plant: PlantConfig = PlantConfig()
     reference: ReferenceConfig = ReferenceConfig()
     initial_error: dict[str, Num] = Field(default_factory=dict)
-    """Offset of the true start from the reference, by state name."""
-    controller: ControllerConfig = ControllerConfig()
-    estimator: EstimatorConfig = EstimatorConfig()
+    """Offset of the true start from the reference, by state name, in the state's unit
+    (at most INITIAL_ERROR_MAX in size)."""
+    controller: ControllerConfig = HinfControllerConfig()
+    estimator: EstimatorConfig = NoEstimatorConfig()
     disturbance: DisturbanceConfig = DisturbanceConfig()
 
     @field_validator("name")
@@ -302,20 +501,26 @@ class Scenario(_Strict):
                 f"reference.path {self.reference.path!r} is not a {self.vehicle} path "
                 f"(one of {', '.join(paths)})"
             )
-        for key in self.initial_error:
+        for key, off in self.initial_error.items():
             if key not in names:
                 raise ValueError(f"initial_error.{key} is not a {self.vehicle} state ({names})")
+            if abs(off) > INITIAL_ERROR_MAX:
+                raise ValueError(f"initial_error.{key} must lie within {INITIAL_ERROR_MAX:g}")
         inputs = INPUT_NAMES[self.vehicle] if self.vehicle == "unicycle" else ()
-        for ch in self.estimator.measure:
-            if ch not in names and ch not in inputs:
-                raise ValueError(
-                    f"estimator.measure: {ch!r} is not a {self.vehicle} state or measurable "
-                    f"input ({', '.join(names + inputs)})"
-                )
-        if self.controller.q is not None and len(self.controller.q) != len(names):
+        est = self.estimator
+        if isinstance(est, _EstimatorBase):
+            for ch in est.measure:
+                if ch not in names and ch not in inputs:
+                    raise ValueError(
+                        f"estimator.measure: {ch!r} is not a {self.vehicle} state or "
+                        f"measurable input ({', '.join(names + inputs)})"
+                    )
+            if est.rate_hz is not None:
+                check_sensor_rates(est.rate_hz, self.controller.rate_hz, self.duration)
+        q = getattr(self.controller, "q", None)
+        if q is not None and len(q) != len(names):
             raise ValueError(
-                f"controller.q has {len(self.controller.q)} entries, "
-                f"the {self.vehicle} has {len(names)} states"
+                f"controller.q has {len(q)} entries, the {self.vehicle} has {len(names)} states"
             )
         n_in = 2
         noise = self.disturbance.input_noise_std
@@ -355,6 +560,30 @@ class Scenario(_Strict):
     @property
     def state_names(self) -> tuple[str, ...]:
         return STATE_NAMES[self.vehicle]
+
+
+def check_sensor_rates(rates: list[float], control_rate_hz: float, duration: float) -> None:
+    """ValueError unless every channel's rate is the control rate divided by a whole number
+    (a channel is sampled every n control steps) and at least 1 / duration."""
+    for i, rate in enumerate(rates):
+        if rate * duration < 1.0 - _EXACT:
+            raise ValueError(
+                f"estimator.rate_hz.{i}: {rate:g} Hz samples less than once in the run's "
+                f"{duration:g} s (at least 1 / duration = {1.0 / duration:.6g} Hz)"
+            )
+        ratio = control_rate_hz / rate
+        if ratio < 1.0 - _EXACT:
+            raise ValueError(
+                f"estimator.rate_hz.{i}: {rate:g} Hz is faster than controller.rate_hz "
+                f"{control_rate_hz:g} (a channel is sampled at most once per control step)"
+            )
+        if _whole(ratio) is None:
+            lo = max(1, math.floor(ratio))
+            raise ValueError(
+                f"estimator.rate_hz.{i}: {rate:g} Hz is not controller.rate_hz "
+                f"{control_rate_hz:g} divided by a whole number (e.g. "
+                f"{control_rate_hz / lo:.6g} or {control_rate_hz / (lo + 1):.6g})"
+            )
 
 
 def _whole(ratio: float) -> int | None:
@@ -403,19 +632,79 @@ def check_time(duration: float, rate_hz: float, timestep: float) -> tuple[int, i
     return steps, n
 
 
-def _fmt_loc(loc: tuple[Any, ...]) -> str:
-    return ".".join(str(p) for p in loc if p not in ("function-after",))
+def one_line(text: str) -> str:
+    """`text` with every character that could end a line or move the cursor escaped
+    (newline, carriage return, the other line separators str.splitlines knows, and every
+    control or format character) as in Python's repr: an error message stays one line."""
+    if text.isprintable():
+        return text
+    return "".join(
+        c
+        if c.isprintable() or c == " "
+        else c.encode("unicode_escape", "backslashreplace").decode("ascii")
+        for c in text
+    )
+
+
+def _loc_parts(loc: tuple[Any, ...]) -> tuple[str, ...]:
+    """The scenario's dotted key of a pydantic error location: the tags of the
+    discriminated unions (controller.hinf.rho) and validator names are not keys."""
+    parts: list[str] = []
+    for p in loc:
+        text = str(p)
+        if text.startswith(("function-", "tagged-union[")):
+            continue
+        if len(parts) == 1 and parts[0] in KINDS and text in KINDS[parts[0]]:
+            continue  # the kind's tag: ("controller", "hinf", "rho") is controller.rho
+        parts.append(text)
+    return tuple(parts)
+
+
+def _error_loc(first: Any) -> tuple[str, ...]:
+    loc = _loc_parts(tuple(first.get("loc", ())))
+    if first.get("type") in ("union_tag_invalid", "union_tag_not_found"):
+        loc = (*loc, "kind")
+    return loc
+
+
+def _unknown_key(loc: tuple[str, ...], first: Any) -> str:
+    """The message of an unknown key; in controller and estimator, which kind has it."""
+    raw = tuple(str(p) for p in first.get("loc", ()))
+    if len(loc) == 2 and loc[0] in KINDS and len(raw) == 3 and raw[1] in KINDS[loc[0]]:
+        section, key, kind = loc[0], loc[1], raw[1]
+        owners = [k for k in KINDS[section] if key in kind_keys(section, k)]
+        if owners:
+            return (
+                f"unknown key for {section}.kind {kind} (a key of "
+                f"{section}.kind {' or '.join(owners)})"
+            )
+        keys = sorted(kind_keys(section, kind) - {"kind"})
+        return f"unknown key for {section}.kind {kind} (its keys: {', '.join(keys) or 'none'})"
+    return "unknown key"
 
 
 def _one_line(err: ValidationError) -> str:
     first = err.errors()[0]
-    loc = _fmt_loc(tuple(first.get("loc", ())))
+    loc_parts = _error_loc(first)
+    loc = ".".join(loc_parts)
     msg = str(first.get("msg", "invalid")).removeprefix("Value error, ")
-    if first.get("type") == "extra_forbidden":
-        msg = "unknown key"
+    kind = first.get("type")
+    if kind == "extra_forbidden":
+        msg = _unknown_key(loc_parts, first)
+    elif kind in ("union_tag_invalid", "union_tag_not_found"):
+        section = loc_parts[0] if loc_parts else ""
+        kinds = list(KINDS.get(section, {}))
+        got = first.get("input", {})
+        tag = got.get("kind") if isinstance(got, dict) else None
+        listed = ", ".join(repr(k) for k in kinds[:-1]) + f" or {kinds[-1]!r}" if kinds else ""
+        msg = f"Input should be {listed} (got {tag!r})"
     more = len(err.errors()) - 1
     tail = f" (and {more} more error{'s' if more > 1 else ''})" if more else ""
-    return f"{loc}: {msg}{tail}" if loc else f"{msg}{tail}"
+    return one_line(f"{loc}: {msg}{tail}" if loc else f"{msg}{tail}")
+
+
+def _first_loc(err: ValidationError) -> tuple[str, ...]:
+    return _error_loc(err.errors()[0])
 
 
 class _Loader(yaml.SafeLoader):
@@ -508,47 +797,108 @@ def _yaml_error(exc: yaml.YAMLError) -> str:
 
 def parse_override(text: str) -> tuple[list[str], Any]:
     """'controller.rho=20' -> (['controller', 'rho'], 20); the value is parsed as YAML."""
+    if not isinstance(text, str):
+        raise ScenarioError(f"override {text!r}: expected a 'KEY=VALUE' string")
     if "=" not in text:
-        raise ScenarioError(f"--set {text!r}: expected KEY=VALUE")
+        raise ScenarioError(one_line(f"--set {text!r}: expected KEY=VALUE"))
     key, raw = text.split("=", 1)
     parts = key.strip().split(".")
     if not all(parts):
-        raise ScenarioError(f"--set {text!r}: empty key")
+        raise ScenarioError(one_line(f"--set {text!r}: empty key"))
     try:
         value = parse_yaml(raw)
     except yaml.YAMLError as exc:
-        raise ScenarioError(f"--set {key}: value is {_yaml_error(exc)}") from None
+        raise ScenarioError(one_line(f"--set {key}: value is {_yaml_error(exc)}")) from None
     except _Refused as exc:
-        raise ScenarioError(f"--set {key}: value refused: {exc}") from None
+        raise ScenarioError(one_line(f"--set {key}: value refused: {exc}")) from None
     return parts, value
 
 
 def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
-    """Apply dotted-key overrides to a raw scenario tree (a copy)."""
+    """Apply dotted-key overrides to a raw scenario tree (a copy).
+
+    An override of controller.kind or estimator.kind switches the kind: the keys of that
+    section that the new kind does not have are dropped, unless an earlier override set
+    them (those stay, and are refused as keys of another kind). So
+    `--set controller.kind=lqr` on a hinf scenario drops its rho and rho_margin, and
+    `--set estimator.kind=none` drops the sensors and the filter's settings.
+    """
     import copy
 
     tree = copy.deepcopy(raw)
+    set_by_override: set[tuple[str, ...]] = set()
     for text in overrides:
         parts, value = parse_override(text)
         node: Any = tree
         for p in parts[:-1]:
             if not isinstance(node, dict):
-                raise ScenarioError(f"--set {'.'.join(parts)}: {p} is not a mapping")
+                raise ScenarioError(one_line(f"--set {'.'.join(parts)}: {p} is not a mapping"))
             node = node.setdefault(p, {})
         if not isinstance(node, dict):
-            raise ScenarioError(f"--set {'.'.join(parts)}: parent is not a mapping")
+            raise ScenarioError(one_line(f"--set {'.'.join(parts)}: parent is not a mapping"))
+        if len(parts) == 2 and parts[0] in KINDS and parts[1] == "kind":
+            _switch_kind(node, parts[0], value, set_by_override)
         node[parts[-1]] = value
+        set_by_override.add(tuple(parts))
     return tree
+
+
+def _switch_kind(section: dict[str, Any], name: str, kind: Any, kept: set[tuple[str, ...]]) -> None:
+    """Drop the keys of `section` (controller | estimator) that kind `kind` lacks and no
+    override set (a kind that is not one leaves the section alone: it is refused)."""
+    if not isinstance(kind, str) or kind not in KINDS[name]:
+        return
+    keys = kind_keys(name, kind)
+    for key in list(section):
+        set_here = any(p[:2] == (name, key) for p in kept)
+        if key not in keys and not set_here:
+            del section[key]
 
 
 def validate(raw: Any, *, source: str) -> Scenario:
     """Validate a raw tree; errors become one-line ScenarioErrors naming `source` and the field."""
     if not isinstance(raw, dict):
-        raise ScenarioError(f"{source}: the scenario must be a YAML mapping")
+        raise ScenarioError(one_line(f"{source}: the scenario must be a YAML mapping"))
     try:
         return Scenario.model_validate(raw)
     except ValidationError as err:
-        raise ScenarioError(f"{source}: {_one_line(err)}") from None
+        raise ScenarioError(one_line(f"{source}: {_one_line(err)}")) from None
+
+
+def validate_overridden(raw: dict[str, Any], overrides: list[str], *, source: str) -> Scenario:
+    """`raw` with `overrides` applied, validated; an error is blamed on what caused it.
+
+    The override whose key is the failing field (or holds it, or lies under it) is named
+    (`--set controler.rho=20: controler: unknown key (on FILE)`); an error of no one key
+    (a cross-check) is blamed on the overrides when the file alone validates, else on the
+    file.
+    """
+    tree = apply_overrides(raw, overrides)
+    try:
+        return Scenario.model_validate(tree)
+    except ValidationError as err:
+        culprits = _culprits(raw, overrides, _first_loc(err))
+        if not culprits:
+            raise ScenarioError(one_line(f"{source}: {_one_line(err)}")) from None
+        named = " ".join(f"--set {o}" for o in culprits)
+        raise ScenarioError(one_line(f"{named}: {_one_line(err)} (on {source})")) from None
+
+
+def _culprits(raw: dict[str, Any], overrides: list[str], loc: tuple[str, ...]) -> list[str]:
+    """The overrides to blame for an error at `loc` (empty: the file's own)."""
+    if not overrides:
+        return []
+    if loc:
+        for text in reversed(overrides):
+            parts = tuple(parse_override(text)[0])
+            n = min(len(parts), len(loc))
+            if parts[:n] == loc[:n]:
+                return [text]
+    try:
+        Scenario.model_validate(raw)
+    except ValidationError:
+        return []
+    return list(overrides)
 
 
 def read_raw(path: Path) -> dict[str, Any]:
@@ -556,40 +906,41 @@ def read_raw(path: Path) -> dict[str, Any]:
     try:
         data = path.read_bytes()
     except FileNotFoundError:
-        raise ScenarioError(f"{path}: file not found") from None
+        raise ScenarioError(one_line(f"{path}: file not found")) from None
     except IsADirectoryError:
-        raise ScenarioError(f"{path}: is a folder, not a scenario file") from None
+        raise ScenarioError(one_line(f"{path}: is a folder, not a scenario file")) from None
     except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
+        raise ScenarioError(one_line(f"{path}: cannot read ({exc.strerror})")) from None
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ScenarioError(
-            f"{path}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})"
+            one_line(f"{path}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})")
         ) from None
     try:
         raw = parse_yaml(text)
     except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: {_yaml_error(exc)}") from None
+        raise ScenarioError(one_line(f"{path}: {_yaml_error(exc)}")) from None
     except _Refused as exc:
-        raise ScenarioError(f"{path}: {exc}") from None
+        raise ScenarioError(one_line(f"{path}: {exc}")) from None
     if raw is None:
-        raise ScenarioError(f"{path}: the file holds no scenario (empty, comments or null)")
+        raise ScenarioError(
+            one_line(f"{path}: the file holds no scenario (empty, comments or null)")
+        )
     if not isinstance(raw, dict):
-        raise ScenarioError(f"{path}: the scenario must be a YAML mapping")
+        raise ScenarioError(one_line(f"{path}: the scenario must be a YAML mapping"))
     return raw
 
 
 def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     """Load, override and validate a scenario file; the name defaults to the file's stem."""
     path = Path(path)
-    raw = apply_overrides(read_raw(path), overrides or [])
-    scn = validate(raw, source=str(path))
+    scn = validate_overridden(read_raw(path), list(overrides or []), source=str(path))
     if scn.name is None:
         try:
             stem = check_stem(path.stem)
         except ValueError as exc:
-            raise ScenarioError(f"{path}: name (the file's stem): {exc}") from None
+            raise ScenarioError(one_line(f"{path}: name (the file's stem): {exc}")) from None
         scn = scn.model_copy(update={"name": stem})
     return scn
 
@@ -606,7 +957,7 @@ def resolve(source: str | Path) -> Path:
     if path.exists():
         return path
     if path.suffix in (".yaml", ".yml") or len(path.parts) > 1:
-        raise ScenarioError(f"{path}: file not found")
+        raise ScenarioError(one_line(f"{path}: file not found"))
     named = shipped.scenario_path(str(source))
     if named is not None:
         return named

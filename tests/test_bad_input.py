@@ -134,7 +134,9 @@ def test_unsafe_names_are_refused_from_the_file_and_from_set(
     good = write(tmp_path, GOOD, "good.yaml")
     override = f"name={json.dumps(name)}"
     line = refused(["run", str(good), "--out", str(out), "--set", override], capsys, tmp_path)
-    assert f"{good}: name: " in line, line
+    # The override is the culprit, not the file it was applied to (which is named after it).
+    assert line.startswith(f"unimoto: error: --set {override}: name: ".replace("\n", "\\n")), line
+    assert line.endswith(f"(on {good})"), line
     line = refused(
         ["sweep", str(good), "--grid", "controller.rho=5,10", "--out", str(out), "--set", override],
         capsys,

@@ -53,7 +53,10 @@ def scenario_file(tmp_path: Path, **keys: str) -> Path:
     fields = {"name": "victim", "duration": "2.0", "plant": "model", "timestep": "0.001"}
     fields |= {"rate": "100", "ctrl": "hinf", **UNICYCLE, **keys}
     path = tmp_path / f"{fields['name']}.yaml"
-    path.write_text(SHORT.format(**fields))
+    text = SHORT.format(**fields)
+    if fields["ctrl"] == "none":  # r, rho and q are keys of the H-infinity controller only
+        text = text.replace(f", r: {fields['r']}, rho: 10.0, q: {fields['q']}", "")
+    path.write_text(text)
     return path
 
 

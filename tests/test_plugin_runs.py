@@ -272,7 +272,7 @@ def test_estimator_plugin_equals_the_built_in_it_wraps(
             "estimator.kind=plugin",
             "estimator.factory=ekfplug:make",
             "estimator.params={process_var: 0.001}",
-            "estimator.process_var=null",
+            # The switch to kind plugin drops the file's process_var (a key of the ekf).
         ],
     )
     assert plug.metrics["estimator"] == "plugin"

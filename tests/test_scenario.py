@@ -47,7 +47,7 @@ def test_defaults_and_name_from_stem(tmp_path: Path) -> None:
         (GOOD.replace("duration: 10", "duration: -1"), "duration: Input should be greater than 0"),
         (GOOD.replace("duration: 10", "duration: ten"), "duration: Input should be a valid number"),
         (GOOD.replace("kind: hinf", "kind: pid"), "controller.kind: Input should be"),
-        (GOOD.replace("rho: 10", "rho: 0"), "controller.rho: Input should be greater than 0"),
+        (GOOD.replace("rho: 10", "rho: 0"), "controller.rho: Input should be greater than or"),
         (GOOD.replace("rho: 10", "rhoo: 10"), "controller.rhoo: unknown key"),
         (GOOD.replace("path: circle", "path: slalom"), "reference.path 'slalom' is not a unicycle"),
         (GOOD + "initial_error: {psi: 0.1}\n", "initial_error.psi is not a unicycle state"),
@@ -87,7 +87,9 @@ def test_overrides_are_yaml_and_validated(tmp_path: Path) -> None:
     )
     assert scn.controller.rho == 20.0
     assert scn.reference.waypoints == [(0.0, 0.0), (5.0, 1.0), (9.0, 4.0)]
-    assert "controller.rho: Input should be greater than 0" in error_of(path, ["controller.rho=-2"])
+    assert "controller.rho: Input should be greater than or equal to 0.001" in error_of(
+        path, ["controller.rho=-2"]
+    )
     assert "plant.colour: unknown key" in error_of(path, ["plant.colour=1"])
     with pytest.raises(ScenarioError, match="expected KEY=VALUE"):
         parse_override("controller.rho")
