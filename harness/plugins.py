@@ -364,8 +364,7 @@ def signature_problems(obj: object, calls: Mapping[str, tuple[str, ...]]) -> lis
     (a builtin) is taken as it is.
     """
     if isinstance(obj, type):
-        name = obj.__name__
-        return [f"it is the class {name}, not an instance (return {name}(...) from the factory)"]
+        return ["is a class, not an instance"]
     problems = []
     for method, args in calls.items():
         try:
@@ -464,6 +463,11 @@ def _require(obj: object, missing: list[str], *, role: str, spec: str, where: st
 
 def _conform(obj: object, calls: Mapping[str, tuple[str, ...]], *, spec: str, where: str) -> None:
     problems = signature_problems(obj, calls)
+    if problems and isinstance(obj, type):
+        raise ScenarioError(
+            f"{where}: {spec!r} returned the class {obj.__name__}, not an instance "
+            f"(return {obj.__name__}(...))"
+        )
     if problems:
         raise ScenarioError(
             f"{where}: {spec!r} returned a {type(obj).__name__} whose {problems[0]} "
@@ -536,24 +540,33 @@ class DiagnosticSeries:
 
 
 # ---------------------------------------------------------------------------
-# What a plugin is handed: copies it cannot write into
+# What a plugin is handed: its own copies, so that nothing it writes reaches the harness
 
 
 def read_only(a: object) -> FloatArray:
-    """A float64 copy of `a` that cannot be written (writing raises ValueError)."""
+    """A float64 copy of `a` that cannot be written (writing raises ValueError): for the
+    fixed arrays of a plugin's context."""
     out = np.array(a, dtype=np.float64)
     out.flags.writeable = False
     return out
 
 
-def read_only_belief(b: Belief) -> Belief:
-    """A copy of `b` whose arrays cannot be written: what a controller plugin is handed.
+def private(a: object) -> FloatArray:
+    """A float64 copy of `a`, the plugin's own: what it writes into it stays there."""
+    return np.array(a, dtype=np.float64)
 
-    With no estimator the loop's belief holds the true state and the recorded velocity;
-    a plugin writing into them would change the run's record, so it gets this copy.
+
+def private_belief(b: Belief) -> Belief:
+    """A copy of `b` whose arrays are the receiver's own (what a controller plugin is
+    handed, and what the loop gets of an estimator plugin's belief).
+
+    With no estimator the loop's belief holds the true state and the recorded velocity,
+    and with a built-in estimator the filter's own arrays: a plugin writing into them would
+    change the run's record (or the filter), so it gets this copy. Cost: three small
+    copies per call (docs/plugins.md, "What it costs").
     """
-    vel = None if b.velocity is None else read_only(b.velocity)
-    return Belief(read_only(b.x), read_only(b.P), vel)
+    vel = None if b.velocity is None else private(b.velocity)
+    return Belief(private(b.x), private(b.P), vel)
 
 
 def _real_vector(raw: object, m: int) -> tuple[FloatArray | None, str]:
@@ -576,18 +589,27 @@ SYMMETRY_RTOL = 1e-8
 PSD_RTOL = 1e-9
 
 
-def covariance_problem(P: object, n: int) -> str:
-    """Why P is not an (n x n) real symmetric positive semidefinite covariance ("" if it is)."""
-    a = np.asarray(P)
+def covariance_problem(P: object, n: int, *, values: bool = True) -> str:
+    """Why P is not an (n x n) real symmetric positive semidefinite covariance ("" if it is).
+
+    values False: the shape and dtype only (for a belief whose x is not finite: the loop
+    ends that run as diverged, and a covariance of NaN is no more wrong than its x).
+    """
+    try:
+        a = np.asarray(P)
+    except Exception as exc:
+        return f"covariance P is not an array ({_one_line(exc)})"
     if a.dtype.kind not in "fiu":
         return f"covariance P has dtype {a.dtype}, not real numbers"
     if a.shape != (n, n):
         return f"covariance P has shape {a.shape}, expected ({n}, {n})"
+    if not values:
+        return ""
     a = np.asarray(a, dtype=np.float64)
     if not np.all(np.isfinite(a)):
         return "covariance P is not finite"
-    scale = float(np.max(np.abs(a))) if a.size else 0.0
-    asym = float(np.max(np.abs(a - a.T))) if a.size else 0.0
+    scale = float(np.max(np.abs(a)))
+    asym = float(np.max(np.abs(a - a.T)))
     if asym > SYMMETRY_RTOL * scale:
         return f"covariance P is not symmetric (max |P - P'| = {asym:.3g}, max |P| = {scale:.3g})"
     sym = 0.5 * (a + a.T)
@@ -676,13 +698,13 @@ class ControllerPlugin(_Wrapper):
 
     def reset(self, u0: FloatArray) -> None:
         self.error = None
-        u0_view = read_only(u0)
+        u0_view = private(u0)
         self._call("reset", lambda: self.obj.reset(u0_view))
         self.info = StepInfo()
         self.last_diagnostics = {}
 
     def __call__(self, t: float, belief: Belief, ref: Reference) -> FloatArray:
-        view = read_only_belief(belief)
+        view = private_belief(belief)
         raw = self._call("__call__", lambda: self.obj(t, view, ref))
         u, why = _real_vector(raw, self._m)
         if u is None:
@@ -700,7 +722,7 @@ class EstimatorPlugin(_Wrapper):
     Checked and recorded as ControllerPlugin is; each Belief it returns must have x of
     shape (n,), real, and (while x is finite) a covariance P that is (n x n), finite,
     symmetric and positive semidefinite (`covariance_problem`), else a PluginError. Its
-    inputs are read-only copies, and the loop gets a read-only copy of its Belief.
+    inputs are its own copies, and the loop gets a copy of its Belief.
     """
 
     role = "estimator"
@@ -728,32 +750,31 @@ class EstimatorPlugin(_Wrapper):
                 method,
                 f"returned a belief x of shape {x.shape} and dtype {x.dtype}, expected ({n},) real",
             )
-        if np.all(np.isfinite(x)):  # a non-finite estimate is the loop's: status diverged
-            why = covariance_problem(b.P, n)
-            if why:
-                raise self._fail(method, f"returned a belief whose {why}")
+        # A non-finite estimate is the loop's to judge (status diverged): only P's shape then.
+        why = covariance_problem(b.P, n, values=bool(np.all(np.isfinite(x))))
+        if why:
+            raise self._fail(method, f"returned a belief whose {why}")
         vel = b.velocity
         if vel is not None:
             v = np.asarray(vel)
             if v.dtype.kind not in "fiu" or v.shape != (2,):
                 raise self._fail(method, f"returned a belief velocity of shape {v.shape}")
         self._read_diagnostics()
-        return read_only_belief(b) if np.asarray(b.P).shape == (n, n) else b
+        return private_belief(b)
 
     def reset(self, x0: FloatArray, P0: FloatArray) -> Belief:
         self.error = None
         self.last_diagnostics = {}
-        x0_view, P0_view = read_only(x0), read_only(P0)
+        x0_view, P0_view = private(x0), private(P0)
         return self._checked("reset", lambda: self.obj.reset(x0_view, P0_view))
 
     def predict(self, u: FloatArray, dt: float) -> Belief:
-        u_view = read_only(u)
+        u_view = private(u)
         return self._checked("predict", lambda: self.obj.predict(u_view, float(dt)))
 
     def update(self, z: FloatArray, idx: FloatArray) -> Belief:
-        z_view = read_only(z)
+        z_view = private(z)
         idx_view: Any = np.array(idx, dtype=np.intp)  # integer indices into the state
-        idx_view.flags.writeable = False
         return self._checked("update", lambda: self.obj.update(z_view, idx_view))
 
     @property

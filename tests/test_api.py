@@ -86,3 +86,87 @@ def test_bad_input_raises_scenario_error() -> None:
     with pytest.raises(ScenarioError, match="without __call__"):
         unimoto.run("unicycle_circle", controller=object())
     assert unimoto.Scenario is Scenario and unimoto.ScenarioError is ScenarioError
+
+
+# --- misuse names the argument --------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [
+        ({"overrides": 5}, "overrides: expected a list of 'key=value' strings"),
+        ({"overrides": None}, "overrides: expected a list of 'key=value' strings"),
+        ({"overrides": ["duration=1", 7]}, "overrides[1]: expected a 'key=value' string"),
+        ({"overrides": {"duration": 1}}, "overrides: expected a list"),
+        ({"out_dir": 5}, "out_dir: expected a folder path"),
+        ({"progress": "yes"}, "progress: expected True or False"),
+    ],
+)
+def test_a_wrong_argument_raises_scenario_error_naming_it(
+    kwargs: dict[str, object], needle: str
+) -> None:
+    with pytest.raises(ScenarioError) as err:
+        unimoto.run("unicycle_circle", **kwargs)  # type: ignore[arg-type]
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_wrong_scenario_argument_raises_scenario_error() -> None:
+    with pytest.raises(ScenarioError, match="^scenario: expected a Scenario, a scenario file"):
+        unimoto.run(5)  # type: ignore[arg-type]
+    with pytest.raises(ScenarioError, match="^source: expected a Scenario"):
+        unimoto.load_scenario(None)  # type: ignore[arg-type]
+    with pytest.raises(ScenarioError, match="^overrides: expected a list"):
+        unimoto.load_scenario("unicycle_circle", None)  # type: ignore[arg-type]
+
+
+def test_a_scenario_object_is_validated_again() -> None:
+    good = unimoto.load_scenario("unicycle_circle", ["duration=1", "plant.kind=model"])
+    # One built without validation, holding a value the schema refuses: the field is named.
+    bad = good.model_copy(update={"duration": -1.0})
+    with pytest.raises(ScenarioError, match=r"^unicycle_circle: duration: Input should be"):
+        unimoto.run(bad)
+    # One whose section is a dict (model_construct): refused naming the field.
+    raw = Scenario.model_construct(**{**dict(good), "controller": {"kind": "hinf", "rho": -1}})
+    with pytest.raises(ScenarioError, match=r"controller.rho: Input should be greater"):
+        unimoto.run(raw)
+    with pytest.raises(ScenarioError, match=r"controller.rhoo: unknown key for controller.kind"):
+        unimoto.run(Scenario.model_construct(**{**dict(good), "controller": {"rhoo": 1}}))
+    # The same values, properly typed, run as the loaded scenario does.
+    fixed = Scenario.model_construct(**{**dict(good), "controller": {"kind": "hinf"}})
+    assert unimoto.run(fixed).rmse == unimoto.run(good).rmse
+
+
+def test_arrays_are_a_read_only_mapping() -> None:
+    from collections.abc import Mapping
+
+    out = unimoto.run("unicycle_circle", overrides=["duration=1", "plant.kind=model"])
+    a = out.arrays
+    assert isinstance(a, Mapping)
+    names = list(a)  # iterating works: the names of the arrays this run has
+    assert {"t", "x", "x_ref", "u", "u_ref", "vel"} <= set(names) and "x_hat" not in names
+    assert len(a) == len(names) and dict(a).keys() == set(names)
+    assert a["x"] is not None and a.x.shape == (101, 3) and a.x_hat is None
+    assert a.state_names == ("x", "y", "theta")
+    with pytest.raises(ValueError, match="read-only"):
+        a["x"][0, 0] = 1e6
+    with pytest.raises(ValueError, match="read-only"):
+        out.t[0] = 5.0
+    writable = a.copy()
+    writable.x[0, 0] = 1e6
+    assert a["x"][0, 0] != 1e6  # the copy is its own
+
+
+def test_an_object_run_does_not_overwrite_the_scenario_s_own_files(tmp_path: Path) -> None:
+    sets = ["duration=2", "plant.kind=model"]
+    own = unimoto.run("unicycle_circle", out_dir=tmp_path, overrides=sets)
+    before = own.json_path.read_bytes()  # type: ignore[union-attr]
+    obj = unimoto.run("unicycle_circle", out_dir=tmp_path, overrides=sets, controller=Feedforward())
+    assert obj.json_path == tmp_path / "unicycle_circle+Feedforward.json"
+    assert obj.metrics["scenario"] == "unicycle_circle+Feedforward"
+    assert own.json_path.read_bytes() == before  # type: ignore[union-attr]
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == sorted(
+        f"unicycle_circle{tag}.{ext}"
+        for tag in ("", "+Feedforward")
+        for ext in ("json", "npz", "rrd")
+    )

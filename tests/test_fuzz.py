@@ -5,6 +5,9 @@ stderr, no traceback and no output files.
 
 Seeded (derandomize: the same examples on every machine), EXAMPLES examples. Documents
 that validate run for at most 0.05 simulated seconds, mostly on the model plant.
+UNIMOTO_FUZZ_EXAMPLES=N sets the number of examples, and UNIMOTO_FUZZ_RANDOM=1 draws
+them at random (hypothesis's own seed, printed on a failure) instead of derandomizing:
+`UNIMOTO_FUZZ_EXAMPLES=5000 UNIMOTO_FUZZ_RANDOM=1 pytest tests/test_fuzz.py`.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import os
 import shutil
 import signal
 import tempfile
@@ -26,7 +30,8 @@ from hypothesis import strategies as st
 from unimoto.harness.cli import main
 from unimoto.harness.output.arrays import load_arrays
 
-EXAMPLES = 300
+EXAMPLES = int(os.environ.get("UNIMOTO_FUZZ_EXAMPLES", "300"))
+RANDOM = os.environ.get("UNIMOTO_FUZZ_RANDOM", "") == "1"
 
 TEXT = st.text(alphabet=st.characters(blacklist_categories=("Cs",)), max_size=16)
 FLOATS = st.one_of(
@@ -199,7 +204,7 @@ def test_generated_input_is_a_valid_run_or_one_line_exit_2() -> None:
 
     @settings(
         max_examples=EXAMPLES,
-        derandomize=True,
+        derandomize=not RANDOM,
         deadline=None,
         database=None,
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
