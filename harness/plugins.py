@@ -584,7 +584,7 @@ def _real_vector(raw: object, m: int) -> tuple[FloatArray | None, str]:
 
 
 # Tolerances of the covariance check: |P - P'| <= SYMMETRY_RTOL * max|P|, and P plus
-# PSD_RTOL * max|diag P| on its diagonal has a Cholesky factor (P >= 0 to rounding).
+# PSD_RTOL * max|P| on its diagonal has a Cholesky factor (P >= 0 to rounding).
 SYMMETRY_RTOL = 1e-8
 PSD_RTOL = 1e-9
 
@@ -594,6 +594,8 @@ def covariance_problem(P: object, n: int, *, values: bool = True) -> str:
 
     values False: the shape and dtype only (for a belief whose x is not finite: the loop
     ends that run as diverged, and a covariance of NaN is no more wrong than its x).
+    Four small numpy reductions and one Cholesky factorization (docs/plugins.md gives the
+    cost).
     """
     try:
         a = np.asarray(P)
@@ -603,21 +605,21 @@ def covariance_problem(P: object, n: int, *, values: bool = True) -> str:
         return f"covariance P has dtype {a.dtype}, not real numbers"
     if a.shape != (n, n):
         return f"covariance P has shape {a.shape}, expected ({n}, {n})"
-    if not values:
+    if not values or n == 0:
         return ""
-    a = np.asarray(a, dtype=np.float64)
-    if not np.all(np.isfinite(a)):
+    a = a.astype(np.float64, copy=False)
+    scale = float(np.abs(a).max())
+    if not math.isfinite(scale):  # NaN propagates through max, as inf does
         return "covariance P is not finite"
-    scale = float(np.max(np.abs(a)))
-    asym = float(np.max(np.abs(a - a.T)))
+    asym = float(np.abs(a - a.T).max())
     if asym > SYMMETRY_RTOL * scale:
         return f"covariance P is not symmetric (max |P - P'| = {asym:.3g}, max |P| = {scale:.3g})"
-    sym = 0.5 * (a + a.T)
-    jitter = PSD_RTOL * float(np.max(np.abs(np.diag(sym)))) + 1e-300
+    shifted = a + a.T  # 2 P, symmetric to the last bit; its diagonal gets the jitter
+    shifted.flat[:: n + 1] += 2.0 * PSD_RTOL * scale + 1e-300
     try:
-        np.linalg.cholesky(sym + jitter * np.eye(n))
+        np.linalg.cholesky(shifted)
     except np.linalg.LinAlgError:
-        low = float(np.linalg.eigvalsh(sym)[0])
+        low = float(np.linalg.eigvalsh(0.5 * (a + a.T))[0])
         return f"covariance P is not positive semidefinite (smallest eigenvalue {low:.3g})"
     return ""
 

@@ -52,3 +52,36 @@ def test_example_tracker_rmse(
         # (pure pursuit keeps its chord lag, 1.3 mm by the geometry of examples/pure_pursuit.py).
         late = (m["late_rmse"]["x"] ** 2 + m["late_rmse"]["y"] ** 2) ** 0.5
         assert late < 1.5e-3
+
+
+def test_example_estimator_runs_and_matches_the_built_in_ekf(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """examples/gps_ekf.py, the worked estimator of docs/plugins.md, written from the
+    contract alone, in place of the shipped unicycle_flat_circle_ekf's built-in EKF (same
+    robot, noise, seed; 10 s on the model plant). Its Euler prediction differs from the
+    built-in's RK4 by far less than the noise: measured, the estimation RMSE of x and y
+    agree to 0.2 %, theta to 2.4 %."""
+    import unimoto
+
+    rest = os.environ.get("PYTHONPATH")
+    monkeypatch.setenv(
+        "PYTHONPATH", os.pathsep.join([str(ROOT / "examples"), *([rest] if rest else [])])
+    )
+    scn = ROOT / "examples" / "unicycle_circle_gps_ekf.yaml"
+    sets = ["--set", "plant.kind=model", "--set", "duration=10"]
+    res = cli("run", str(scn), *sets, "--out", str(tmp_path), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    m = json.loads((tmp_path / "unicycle_circle_gps_ekf.json").read_text())
+    assert m["estimator"] == "plugin"
+    assert m["plugins"]["estimator"]["factory"] == "gps_ekf:make_estimator"
+    own = unimoto.run("unicycle_flat_circle_ekf", overrides=["plant.kind=model", "duration=10"])
+    for state in ("x", "y"):
+        ours, theirs = m["estimation_rmse"][state], own.metrics["estimation_rmse"][state]
+        assert ours == pytest.approx(theirs, rel=0.01), state
+        assert ours < 0.5 * 0.05  # well inside the GPS noise of 0.05 m
+    assert m["estimation_rmse"]["theta"] == pytest.approx(
+        own.metrics["estimation_rmse"]["theta"], rel=0.05
+    )
+    # Its covariance is consistent enough for the figures to exist (not null).
+    assert 0.1 < m["consistency"]["nees"] < 3.0 and 0.5 < m["consistency"]["nis"] < 2.0
