@@ -1,6 +1,8 @@
 """The plugin contract: a user's controller or estimator, named by "module:attribute".
 
-A scenario names a factory instead of a built-in kind::
+docs/plugins.md is the contract for a plugin's author (every method, its arguments, their
+types and units, the vehicles' state and input order, the worked examples); this module
+is its code. A scenario names a factory instead of a built-in kind::
 
     controller:
       kind: plugin
@@ -10,33 +12,37 @@ A scenario names a factory instead of a built-in kind::
 The harness imports the module (``importlib.import_module``; the module must be
 importable in every process that runs the scenario: put its folder on PYTHONPATH or
 install it as a package), looks the attribute up, calls it once per run with one
-argument, a `ControllerContext` (or an `EstimatorContext`), and checks that what it
-returns has the protocol's methods. No registry and no entry-point scan: the dotted
-name is the whole mechanism. Every failure up to that point (no module, no attribute,
-not callable, the factory raises, the object lacks a method) is a `ScenarioError`
-whose one line names the scenario file, the field (``controller.factory``) and what
-is wrong: bad input, refused before the run starts.
+argument, a `ControllerContext` (or an `EstimatorContext`), and checks what it returns
+without calling it: the protocol's members, each method's signature against the
+arguments the loop passes (``inspect.signature(...).bind``), ``belief``, ``info`` and
+``diagnostics`` not methods, an instance and not a class. No registry and no
+entry-point scan: the dotted name is the whole mechanism. Every failure up to that point
+(no module, an exception or ``sys.exit`` at its import, no attribute, not callable, the
+factory raises or exits, the object does not conform) is a `ScenarioError` whose one line
+names the scenario file, the field (``controller.factory``) and what is wrong: bad input,
+refused before the run starts.
 
 A controller plugin (`PluginController`) needs ``reset(u0)`` and
-``__call__(t, belief, ref) -> u``. It may also have
-
-- ``info``: a `StepInfo` (rho_used, feasible, solve_us, singular) describing the last
-  step, for a controller that solves a Riccati equation or has a singularity guard;
-  absent, each step records StepInfo() (no Riccati solve, feasible, not singular);
-- ``diagnostics``: a mapping of names to floats, read after each step and recorded as
-  one time series per name (the metrics JSON lists the names; the .npz and the .rrd
-  hold the series). Names are letters, digits and underscores; at most
-  `MAX_DIAGNOSTICS`.
-
-An estimator plugin (`PluginEstimator`) needs ``reset(x0, P0)``, ``predict(u, dt)``,
-``update(z, idx)`` (each returning a `Belief`) and the ``belief`` property, exactly as
+``__call__(t, belief, ref) -> u``. It may also have ``info`` (a `StepInfo`) and
+``diagnostics`` (a mapping of names to floats, recorded as one series per name, at most
+`MAX_DIAGNOSTICS`). An estimator plugin (`PluginEstimator`) needs ``reset(x0, P0)``,
+``predict(u, dt)``, ``update(z, idx)`` (each returning a `Belief`) and ``belief``, as
 `unimoto.estimators.base.Estimator`; ``diagnostics`` as above.
 
-An exception a plugin raises while the run goes on (in reset, a step, predict, update)
-becomes a `PluginError`: the run ends with status ``plugin_error`` at that time and still
-writes its three files, whose metrics name the plugin, the method and the exception
-(exit code 1, as for any run that did not end ok). The status is not the suite's
-``error``, which means a scenario that could not be loaded or built at all.
+The loop drives a plugin through its wrapper (`ControllerPlugin`, `EstimatorPlugin`), which
+holds every protection the harness has against it:
+
+- the plugin is handed its own copies (the belief, u0; an estimator's x0, P0, u, z, idx)
+  and the loop keeps a copy of an estimator's Belief, so nothing a plugin writes reaches
+  the record;
+- an exception (``SystemExit`` included; only KeyboardInterrupt passes) or an unusable
+  value (an input that is not a real (m,) vector; a Belief whose x is not real (n,), whose
+  P is not (n x n), finite, symmetric and positive semidefinite) becomes a `PluginError`
+  naming the plugin and the method: the run ends with status ``plugin_error`` at that time
+  and still writes its three files (exit code 1). The wrapper keeps the first error of the
+  run (``error``), with the innermost frames of the exception, which the metrics record
+  under ``traceback`` (harness/run.py). The status is not the suite's ``error``, which
+  means a scenario that could not be loaded or built at all.
 
 The metrics record each plugin under ``plugins``: ``{"controller": {"factory":
 "pkg.mod:attr", "params": {...}, "diagnostics": [names]}}`` (``"object":
