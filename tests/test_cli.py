@@ -34,7 +34,7 @@ VOLATILE = ("wall_time_s", "timing")
         (SHORT.replace("duration: 4.0", "duration: yes"), None, "duration: Input should be"),
         (SHORT.replace("duration: 4.0", "duration: -4"), None, "duration: Input should be greater"),
         (SHORT.replace("kind: hinf", "kind: mpc"), None, "controller.kind: Input should be"),
-        (SHORT, "controller.rho=-1", "controller.rho: Input should be greater than 0"),
+        (SHORT, "controller.rho=-1", "controller.rho: Input should be greater than or equal"),
         (SHORT, "reference.path=waypoints", "needs reference.waypoints"),
         (SHORT, "controller.rho", "expected KEY=VALUE"),
     ],
