@@ -150,8 +150,10 @@ def test_estimator_check_does_not_evaluate_belief() -> None:
 
     e = wrap_estimator(NotReset(), name="x:y", n_states=3, where="f: estimator.factory")
     b = e.reset(np.zeros(3), np.eye(3))
-    # The loop gets a read-only copy of the plugin's belief, equal to it.
-    assert e.belief is not b and np.array_equal(e.belief.x, b.x) and not b.x.flags.writeable
+    # The loop gets a copy of the plugin's belief, equal to it, sharing no memory with it.
+    own = e.obj.belief
+    assert e.belief is not own and np.array_equal(e.belief.x, own.x)
+    assert not np.shares_memory(b.x, own.x) and not np.shares_memory(b.P, own.P)
     with pytest.raises(PluginError, match="update returned a int, not a Belief"):
         e.update(np.zeros(1), np.zeros(1, dtype=int))
     with pytest.raises(ScenarioError, match="without reset, predict, update, belief"):
