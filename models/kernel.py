@@ -69,10 +69,20 @@ def sources_hash() -> str:
     return h.hexdigest()[:16]
 
 
+# LLVM's optimization level for the compiled entries. Level 1 compiles the Riccati solver
+# about 5x faster than numba's default 3 (measured: 38 s against 193 s for riccati.SOLVE on
+# the 2-core machine) and runs it as fast; neither level reassociates floating point
+# (numba sets no fast-math flags here), so both give the same numbers.
+OPT_LEVEL = "1"
+
+
 def _choose_cache_dir() -> None:
-    """NUMBA_CACHE_DIR (read when numba is imported) unless the user set it."""
+    """NUMBA_OPT and NUMBA_CACHE_DIR (read when numba is imported) unless the user set them;
+    the cache folder is named by the sources' hash and the optimization level."""
+    os.environ.setdefault("NUMBA_OPT", OPT_LEVEL)
     if "NUMBA_CACHE_DIR" not in os.environ:
-        os.environ["NUMBA_CACHE_DIR"] = str(user_cache_dir() / sources_hash())
+        name = f"{sources_hash()}-o{os.environ['NUMBA_OPT']}"
+        os.environ["NUMBA_CACHE_DIR"] = str(user_cache_dir() / name)
 
 
 _choose_cache_dir()
@@ -168,6 +178,13 @@ class Entry:
                 with _Progress(self.name):
                     jit.compile(sig)
         self._ready = True
+
+    def _first_call(self, *args: Any) -> Any:
+        """The compiled entry's first call: load or compile it (with a progress line), then
+        call it; later calls through this wrapper go straight to the compiled code."""
+        if not self._ready:
+            self.compile(*args)
+        return self._jit(*args)
 
     @property
     def compiled_signatures(self) -> int:
