@@ -101,6 +101,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         progress=not _quiet(),
         source=args.scenario,
         backend=args.backend,
+        fill_cache=True,
     )
     print_run_table(out.metrics)
     return run_mod.exit_code(out.metrics["status"], stop)

@@ -190,6 +190,7 @@ def run(
     controller: object | None = None,
     estimator: object | None = None,
     backend: BackendChoice = "auto",
+    fill_cache: bool = False,
 ) -> Outcome:
     """Build, simulate and write the outputs of one scenario (out_dir None: write nothing).
 
@@ -208,7 +209,9 @@ def run(
 
     backend: "compiled", "interpreted" (models/kernel.py: the same kernels, the same
     figures) or "auto" (compiled when the disk cache holds this run's compiled step, else
-    interpreted while a process of its own compiles it: harness/pipeline/warm.py).
+    interpreted while a process of its own compiles it: harness/pipeline/warm.py). That
+    process starts only with fill_cache (the `unimoto run` command sets it); otherwise an
+    "auto" run with a cold cache just runs interpreted.
     """
     where = source or scenario.name or "run"
     if controller is not None or estimator is not None:
@@ -235,7 +238,12 @@ def run(
     old_err = np.seterr(all="ignore")
     try:
         loop = simulate(
-            scenario, setup, backend=backend, stop=stop, progress=progress, on_cold=warm.start
+            scenario,
+            setup,
+            backend=backend,
+            stop=stop,
+            progress=progress,
+            on_cold=warm.start if fill_cache else None,
         )
     finally:
         np.seterr(**old_err)

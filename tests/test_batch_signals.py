@@ -70,9 +70,10 @@ def test_sigterm_ends_the_workers_and_exits_143(tmp_path: Path, command: str) ->
         (tmp_path / "s.yaml").write_text(SCENARIO.format(duration=600))
         args = ["sweep", str(tmp_path / "s.yaml"), "--grid", "duration=0.5,600,601,602"]
         short = out / "s__duration=0.5__seed=0.json"
-    env = {**os.environ, "CI": "true", "UNIMOTO_COMPILED": "0"}
+    env = {**os.environ, "CI": "true"}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "unimoto", *args, "--jobs", "2", "--out", str(out)],
+        [sys.executable, "-m", "unimoto", *args, "--jobs", "2", "--out", str(out)]
+        + ["--backend", "interpreted"],
         cwd=tmp_path,
         env=env,
         stdout=subprocess.PIPE,

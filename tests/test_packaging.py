@@ -74,9 +74,8 @@ def test_wheel_runs_a_shipped_scenario_from_a_folder_that_shadows_generic_names(
     (work / "harness").mkdir(parents=True)
     (work / "harness" / "__init__.py").write_text("raise ImportError('the user harness')\n")
     (work / "models.py").write_text("raise ImportError('the user models')\n")
-    # The reference path: a fresh install's kernels would compile from scratch (numba keys
-    # its cache on the source path), which this test is not about.
-    env = {**os.environ, "CI": "true", "MPLBACKEND": "Agg", "UNIMOTO_COMPILED": "0"}
+    # The interpreted backend: compiling is not what this test is about.
+    env = {**os.environ, "CI": "true", "MPLBACKEND": "Agg"}
     env.pop("PYTHONPATH", None)
 
     def unimoto(*args: str) -> subprocess.CompletedProcess[str]:
@@ -95,7 +94,7 @@ def test_wheel_runs_a_shipped_scenario_from_a_folder_that_shadows_generic_names(
     names = {line.split()[0] for line in listed.stdout.splitlines() if line.startswith("  ")}
     shipped = [*(ROOT / "scenarios").glob("*.yaml"), *(ROOT / "scenarios/sweeps").glob("*.yaml")]
     assert names == {p.stem for p in shipped}
-    ran = unimoto("run", "unicycle_circle", "--set", "duration=2")
+    ran = unimoto("run", "unicycle_circle", "--set", "duration=2", "--backend", "interpreted")
     assert ran.returncode == 0, ran.stderr
     for suffix in (".json", ".rrd", ".npz"):
         assert (work / "runs" / f"unicycle_circle{suffix}").is_file()

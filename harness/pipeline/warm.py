@@ -5,7 +5,9 @@ A run on the "auto" backend whose compiled step is not in the disk cache runs in
 scenario and compiles its step (`python -m unimoto.harness.pipeline.warm`, the scenario's
 YAML on its standard input), so the next run of that kind of scenario starts compiled.
 One such process runs at a time (a lock in the cache folder); a run that finds one busy
-starts none. Its output goes to warm.log in the cache folder.
+starts none, and so does a run under CI (CI=true: a machine whose cache is thrown away
+gains nothing, and the compile would compete with the jobs for the CPU). Its output goes
+to warm.log in the cache folder.
 """
 
 from __future__ import annotations
@@ -44,8 +46,8 @@ def busy() -> bool:
 
 def start(scn: Scenario) -> bool:
     """Start compiling the step of `scn` in a detached process (False: one is busy, or
-    the cache cannot be written)."""
-    if busy():
+    the cache cannot be written, or CI is set)."""
+    if os.environ.get("CI", "").strip().lower() in ("1", "true", "yes") or busy():
         return False
     try:
         log = open(_folder() / "warm.log", "ab")  # noqa: SIM115  (handed to the child)
