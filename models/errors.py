@@ -1,6 +1,8 @@
 """The exception tree of unimoto: one base, one subclass per kind of failure.
 
-The command line maps these to exit codes: ScenarioError -> 2, RunFailure -> 1.
+The command line turns a ScenarioError into exit code 2 with one line. A run that fails
+(the vehicle falls, the state goes NaN, a Riccati equation is infeasible) is not an
+exception but the run's status (harness/loop.py `Failure`), exit code 1.
 """
 
 from __future__ import annotations
@@ -61,12 +63,3 @@ class RiccatiInfeasible(UnimotoError):
 
 class EstimatorError(UnimotoError):
     """An estimator was configured or driven outside what it can do."""
-
-
-class RunFailure(UnimotoError):
-    """A run could not go on (the vehicle fell, the state went NaN, ...)."""
-
-    def __init__(self, status: str, message: str) -> None:
-        super().__init__(message)
-        self.status = status
-        self.message = message
