@@ -19,10 +19,12 @@ at omega_l,r = (v -+ omega b / 2) / r_w). No run's data is fitted.
 
 The slip model (the issue's opt-in term; the chapter's eq. 7.1 stays the default):
 
-  x_dot = v cos(theta + beta),  y_dot = v sin(theta + beta),  theta_dot = omega,
+  x_dot = v cos(theta + beta),  y_dot = v sin(theta + beta),  theta_dot = (1 - c v) omega,
   beta = -(k v + tau) omega                                                  (2)
 
 with both laws in one (k = 0: law (1); tau = 0: the issue's law), and its Jacobians.
+c [s/m] is the yaw-rate loss, a second, smaller mismatch the steady turns measure
+(c = 0: theta_dot = omega, the issue's model).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import mujoco
 import numpy as np
@@ -43,7 +46,8 @@ from unimoto.harness.plants.unicycle import (
     yaw_of_quat,
     yaw_quat,
 )
-from unimoto.models.base import FloatArray
+from unimoto.models.base import FloatArray, Model
+from unimoto.models.unicycle import ANGLE_STATES, INPUT_NAMES, STATE_NAMES
 
 # Table 7.1's paths (circle R = 2 m, eight a = 2 m, curve R = 2 m) run at 1 m/s; their
 # omega_ref spans [-2.40, 2.40] rad/s (eight), [-0.81, 0.96] (curve), 0.5 (circle).
@@ -122,10 +126,12 @@ class SlipIdentity:
 
 @dataclass(frozen=True)
 class SlipParams:
-    """beta = -(k v + tau) omega: k [s^2/m], tau [s] (see the module docstring)."""
+    """beta = -(k v + tau) omega: k [s^2/m], tau [s]; theta_dot = (1 - c v) omega: c =
+    yaw_loss [s/m] (see the module docstring). All zero: eq. 7.1."""
 
     k: float = 0.0
     tau: float = 0.0
+    yaw_loss: float = 0.0
 
 
 def sideslip(u: FloatArray, p: SlipParams) -> float:
@@ -135,10 +141,11 @@ def sideslip(u: FloatArray, p: SlipParams) -> float:
 
 
 def slip_f(x: FloatArray, u: FloatArray, p: SlipParams) -> FloatArray:
-    """(2): x_dot = v cos(theta + beta), y_dot = v sin(theta + beta), theta_dot = omega."""
+    """(2): x_dot = v cos(theta + beta), y_dot = v sin(theta + beta),
+    theta_dot = (1 - c v) omega."""
     v, w = float(u[0]), float(u[1])
     a = float(x[2]) + sideslip(u, p)  # direction of the velocity, theta + beta
-    return np.array([v * math.cos(a), v * math.sin(a), w])
+    return np.array([v * math.cos(a), v * math.sin(a), (1.0 - p.yaw_loss * v) * w])
 
 
 def slip_jacobians(x: FloatArray, u: FloatArray, p: SlipParams) -> tuple[FloatArray, FloatArray]:
@@ -148,7 +155,7 @@ def slip_jacobians(x: FloatArray, u: FloatArray, p: SlipParams) -> tuple[FloatAr
       A = [[0, 0, -v sin a], [0, 0, v cos a], [0, 0, 0]]            (eq. 7.2 at a)
       B = [[cos a - v sin a dbeta/dv,  -v sin a dbeta/domega],
            [sin a + v cos a dbeta/dv,   v cos a dbeta/domega],
-           [0,                          1                   ]]         (eq. 7.3 plus slip)
+           [-c omega,                   1 - c v             ]]         (eq. 7.3 plus slip)
     """
     v, w = float(u[0]), float(u[1])
     a = float(x[2]) + sideslip(u, p)
@@ -160,10 +167,22 @@ def slip_jacobians(x: FloatArray, u: FloatArray, p: SlipParams) -> tuple[FloatAr
         [
             [c - v * s * db_dv, -v * s * db_dw],
             [s + v * c * db_dv, v * c * db_dw],
-            [0.0, 1.0],
+            [-p.yaw_loss * w, 1.0 - p.yaw_loss * v],
         ]
     )
     return A, B
+
+
+def slip_model(p: SlipParams) -> Model:
+    """The slip model (2) as a `Model` (states x, y, theta; inputs v, omega)."""
+    return Model(
+        name="unicycle_slip",
+        state_names=STATE_NAMES,
+        input_names=INPUT_NAMES,
+        angle_states=ANGLE_STATES,
+        f=partial(slip_f, p=p),
+        jacobians=partial(slip_jacobians, p=p),
+    )
 
 
 def slip_reference(
@@ -175,15 +194,20 @@ def slip_reference(
     gamma: the path's tangent angle [rad], v its speed [m/s] (constant), gamma_dot,
     gamma_ddot its first two time derivatives. The velocity of (2) points along
     theta + beta, so the heading must be theta_ref = gamma - beta(v, omega_ref), and
-    theta_dot = omega gives omega_ref = gamma_dot - d beta / dt = gamma_dot + s omega_ref_dot,
-    s = k v + tau. Its solution is the series gamma_dot + s gamma_ddot + s^2 gamma_dddot + ...;
-    to first order in s (s ~ 1e-3 s, the next term s^2 gamma_dddot ~ 1e-5 rad/s):
-      omega_ref = gamma_dot + s gamma_ddot,   theta_ref = gamma + s omega_ref.
-    Returns (theta_ref, omega_ref).
+    theta_dot = (1 - c v) omega gives (1 - c v) omega_ref = theta_ref_dot
+    = gamma_dot - d beta / dt = gamma_dot + s omega_ref_dot, s = k v + tau, g = 1 - c v
+    (v constant). Its solution is the series omega_ref = gamma_dot / g + s gamma_ddot / g^2
+    + s^2 gamma_dddot / g^3 + ...; to first order in s (s ~ 1e-3 s; the next term is
+    ~1e-5 rad/s on the eight):
+      omega_ref = (gamma_dot + s gamma_ddot / g) / g,   theta_ref = gamma + s omega_ref,
+    so theta_ref = gamma - beta(v, omega_ref) holds exactly and theta_ref_dot = g omega_ref
+    to O(s^2 gamma_dddot). Returns (theta_ref, omega_ref).
     """
-    s = p.k * np.asarray(v) + p.tau
-    omega_ref = np.asarray(gamma_dot) + s * np.asarray(gamma_ddot)
-    return np.asarray(gamma) + s * omega_ref, omega_ref
+    v = np.asarray(v, dtype=np.float64)
+    s = p.k * v + p.tau
+    g = 1.0 - p.yaw_loss * v
+    omega_ref = (np.asarray(gamma_dot) + s * np.asarray(gamma_ddot) / g) / g
+    return np.asarray(gamma, dtype=np.float64) + s * omega_ref, omega_ref
 
 
 # --- identification -----------------------------------------------------------------------
