@@ -187,6 +187,16 @@ def main() -> None:
             "  ".join(f"{rms(col):.3e} [{rms(col[late]):.2e}]" for col in cols),
         )
 
+    # The yaw-rate mismatch with no feedback at all: the plant driven by u_ref alone.
+    ol = unimoto.run(SCENARIO, overrides=["controller.kind=none"]).arrays
+    w_err = np.diff(ol.x[:, 2]) / np.diff(ol.t) - ol.u[:-1, 1]
+    vw_ol = ol.u[:-1, 0] * ol.u[:-1, 1]
+    after = w_err + c * vw_ol
+    print(
+        f"\nopen loop (u = u_ref): achieved - commanded yaw rate rms {rms(w_err):.4e} rad/s,"
+        f" {rms(after):.4e} after the steady yaw loss c v omega"
+    )
+
     ref = unicycle_reference("eight", speed=1.0)
     tt = np.linspace(0.0, 20.0, 20001)
     w = ref.inputs(tt)[:, 1]

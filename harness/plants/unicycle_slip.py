@@ -197,8 +197,8 @@ def slip_reference(
     theta_dot = (1 - c v) omega gives (1 - c v) omega_ref = theta_ref_dot
     = gamma_dot - d beta / dt = gamma_dot + s omega_ref_dot, s = k v + tau, g = 1 - c v
     (v constant). Its solution is the series omega_ref = gamma_dot / g + s gamma_ddot / g^2
-    + s^2 gamma_dddot / g^3 + ...; to first order in s (s ~ 1e-3 s; the next term is
-    ~1e-5 rad/s on the eight):
+    + s^2 gamma_dddot / g^3 + ...; to first order in s (s ~ 1e-3 s; the next term is up to
+    4.6e-5 rad/s on the eight):
       omega_ref = (gamma_dot + s gamma_ddot / g) / g,   theta_ref = gamma + s omega_ref,
     so theta_ref = gamma - beta(v, omega_ref) holds exactly and theta_ref_dot = g omega_ref
     to O(s^2 gamma_dddot). Returns (theta_ref, omega_ref).
