@@ -243,7 +243,7 @@ def run(
             backend=backend,
             stop=stop,
             progress=progress,
-            on_cold=warm.start if fill_cache else None,
+            on_cold=_fill_cache if fill_cache else None,
         )
     finally:
         np.seterr(**old_err)
@@ -262,6 +262,19 @@ def run(
         metrics["timing"] = {"loop_s": loop.loop_wall_s, **loop.stage_s}
         return Outcome(metrics_mod.clean(metrics), None, None, None, ArraysView(loop.arrays))
     return _write(paths, loop, metrics, assessed.series, scenario_yaml, wall0)
+
+
+def _fill_cache(scn: Scenario) -> None:
+    """A cold "auto" run: start compiling its step in the background, and say so."""
+    import sys
+
+    if warm.start(scn):
+        print(
+            "unimoto: this run's compiled step is not cached yet: it runs interpreted (the "
+            f"same figures) while a background process compiles it ({warm.log_path()})",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def _metrics(

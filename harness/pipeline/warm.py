@@ -30,6 +30,11 @@ def _folder() -> Path:
     return path
 
 
+def log_path() -> Path:
+    """Where the background compile writes what it does."""
+    return _folder() / "warm.log"
+
+
 def busy() -> bool:
     """Whether a process is filling the cache now."""
     try:
@@ -50,7 +55,7 @@ def start(scn: Scenario) -> bool:
     if os.environ.get("CI", "").strip().lower() in ("1", "true", "yes") or busy():
         return False
     try:
-        log = open(_folder() / "warm.log", "ab")  # noqa: SIM115  (handed to the child)
+        log = open(log_path(), "ab")  # noqa: SIM115  (handed to the child)
     except OSError:
         return False
     with log:
