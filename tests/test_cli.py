@@ -115,14 +115,15 @@ def test_sigint_midway_writes_interrupted_outputs(tmp_path: Path) -> None:
     scn.write_text(SHORT.replace("duration: 4.0", "duration: 600.0").replace("short", "long"))
     env = {**os.environ, "CI": "true"}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "unimoto", "run", str(scn), "--out", str(tmp_path / "o")],
+        [sys.executable, "-m", "unimoto", "run", str(scn), "--out", str(tmp_path / "o")]
+        + ["--backend", "interpreted"],
         cwd=tmp_path,
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(6.0)
+    time.sleep(12.0)  # into the loop, also on a loaded 2-core machine
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
