@@ -143,6 +143,44 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     )
 
 
+def cmd_margin(args: argparse.Namespace) -> int:
+    import json
+
+    from unimoto.harness.batch import margin
+    from unimoto.harness.batch.workers import stop_on_signals
+    from unimoto.harness.scenario import load_named
+
+    scn = load_named(args.scenario, list(args.set))  # bad input: exit 2 before any run
+    ceilings = {}
+    for text in args.late_rmse:
+        name, _, value = text.partition("=")
+        if name not in scn.state_names or not value:
+            raise ScenarioError(f"--late-rmse {text!r}: expected STATE=MAX, STATE one of "
+                                f"{', '.join(scn.state_names)}")  # fmt: skip
+        try:
+            ceilings[name] = float(value)
+        except ValueError:
+            raise ScenarioError(f"--late-rmse {text!r}: {value!r} is not a number") from None
+    lo, hi = args.range
+    for v in (lo, hi):  # the key takes both ends of the range (exit 2 before any run)
+        load_named(args.scenario, [*args.set, f"{args.vary}={v!r}"])
+    out = _out_dir(args)
+    with stop_on_signals() as stop:
+        m = margin.find_margin(
+            args.scenario, args.vary, lo, hi,
+            seeds=[scn.seed + i for i in range(args.seeds)], tol=args.tol, ceilings=ceilings,
+            overrides=args.set, jobs=args.jobs, backend=args.backend, stop=stop,
+        )  # fmt: skip
+    text = margin.table(m)
+    print(text)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = f"margin_{scn.name or Path(args.scenario).stem}_{args.vary.replace('.', '_')}"
+    (out / f"{stem}.txt").write_text(text + "\n")
+    (out / f"{stem}.json").write_text(json.dumps(margin.as_json(m), indent=2) + "\n")
+    print(f"-> {out / stem}.txt, .json")
+    return 0 if stop.signum is None else 128 + stop.signum
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     from unimoto.harness import shipped
     from unimoto.harness.batch.grid import cells_of, describe
@@ -306,6 +344,30 @@ def make_parser() -> argparse.ArgumentParser:
     w.add_argument("--address", default=None, help="Ray cluster address (default: local Ray)")
     w.add_argument("--out", default="runs/sweep", help="output directory (default runs/sweep/)")
     w.set_defaults(func=cmd_sweep)
+
+    mg = sub.add_parser("margin", help="bisection for the largest value of a key a run survives")
+    mg.add_argument("scenario", help="a scenario YAML file, or a shipped scenario's name")
+    mg.add_argument(
+        "--vary",
+        required=True,
+        metavar="KEY",
+        help="the dotted key varied (e.g. disturbance.perturbations.0.impulse.1)",
+    )
+    mg.add_argument("--range", required=True, nargs=2, type=float, metavar=("LO", "HI"))
+    mg.add_argument("--seeds", type=int, default=3, help="seeds seed..seed+N-1, worst case")
+    mg.add_argument("--tol", type=float, default=0.05, help="relative bracket (default 0.05)")
+    mg.add_argument(
+        "--late-rmse",
+        action="append",
+        default=[],
+        metavar="STATE=MAX",
+        help="survival also needs this state's late RMSE at most MAX",
+    )
+    mg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=_SET_HELP)
+    mg.add_argument("--jobs", type=_jobs, default=1, help="parallel worker processes (default 1)")
+    mg.add_argument("--out", default="runs/margin", help="output directory (default runs/margin/)")
+    _backend_option(mg)
+    mg.set_defaults(func=cmd_margin)
 
     ls = sub.add_parser("list", help="the shipped scenarios and sweeps, one line each")
     ls.set_defaults(func=cmd_list)

@@ -26,11 +26,13 @@ from typing import Any, Literal
 
 import numpy as np
 
+from unimoto.harness import perturbations
 from unimoto.harness.build import Setup
 from unimoto.harness.output.arrays import RunArrays
 from unimoto.harness.pipeline import codes, records, stages
 from unimoto.harness.pipeline.log import log_of
 from unimoto.harness.pipeline.step import STEP
+from unimoto.harness.plants.forces import Forces
 from unimoto.harness.plugins import ControllerPlugin, DiagnosticSeries, EstimatorPlugin, PluginError
 from unimoto.harness.references.table import TabulatedReference
 from unimoto.harness.scenario import Scenario
@@ -171,11 +173,27 @@ class _Loop:
         lead = records.feedforward_lead(ctrl)
         u_ff = a.u_ref if lead == 0.0 else self.ref.rows(t + lead)[1]
         self.log = log_of(a, u_ff, records.flat_rows(ctrl, self.ref, t))
-        seeds = np.random.SeedSequence(scn.seed).spawn(3)
+        perts = scn.disturbance.perturbations
+        seeds = perturbations.streams(scn.seed, len(perts))
         self.sensors = records.sensors_record(
             setup.sensors, self.n_steps, np.random.default_rng(seeds[0]),
-            np.random.default_rng(seeds[2]),
+            np.random.default_rng(seeds[2]), model.n,
         )  # fmt: skip
+        if perts and setup.sensors is not None:
+            self.sensors = perturbations.sensor_faults(
+                self.sensors, scn, seeds[perturbations.BASE_STREAMS :],
+                n=model.n, n_steps=self.n_steps, dt=self.dt,
+            )  # fmt: skip
+        self.forces: Forces | None = None
+        if hasattr(getattr(plant, "record", None), "forces"):
+            per_period = int(round(self.dt / scn.plant.timestep))
+            if perturbations.has_forces(scn):
+                a.d_wrench = np.zeros((self.n_steps + 1, 6))
+            self.forces = perturbations.forces_record(
+                perts, xfrc=plant.record.forces.xfrc, body_names=plant.body_names,  # type: ignore[attr-defined]
+                timestep=scn.plant.timestep, per_period=per_period, n_steps=self.n_steps,
+                applied=a.d_wrench if a.d_wrench is not None else np.zeros((0, 6)),
+            )  # fmt: skip
         noise = scn.disturbance.input_noise_std
         u_noise = np.zeros((self.n_steps, model.m))
         if noise is not None:
@@ -224,6 +242,9 @@ class _Loop:
             if part is not None and hasattr(part, "backend") and records.is_built_in(part):
                 part.backend = self.backend  # type: ignore[union-attr]
         setup.plant.reset(x0, u0)
+        if self.forces is not None:  # this run's pushes (none: the plant's xfrc untouched)
+            plant: Any = setup.plant
+            plant.record = plant.record._replace(forces=self.forces)
         setup.controller.reset(u0)
         if setup.estimator is not None:
             P0 = np.eye(model.n) * scn.estimator.initial_std**2

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from unimoto.harness import perturbations
 from unimoto.harness.build import Setup, build
 from unimoto.harness.loop import LoopResult, StopFlag, simulate
 from unimoto.harness.output import metrics as metrics_mod
@@ -288,6 +289,13 @@ def _metrics(
         "wall_time_s": time.perf_counter() - wall0,
         **metrics_mod.tracking_metrics(setup.model, arrays, duration=scenario.duration),
         "riccati": metrics_mod.riccati_metrics(arrays),
+        # Each injected perturbation with its parameters (a list only where there are any,
+        # so older runs' JSON keeps its keys); the pushes' d(t) is the .npz's d_wrench.
+        **(
+            {"perturbations": perturbations.describe(scenario)}
+            if scenario.disturbance.perturbations
+            else {}
+        ),
         **assessed,
         **_outcome_extras(loop),
         "warnings": _warnings(scenario, loop),

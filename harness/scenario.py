@@ -449,12 +449,116 @@ def kind_keys(section: str, kind: str) -> frozenset[str]:
     return frozenset(KINDS[section][kind].model_fields)
 
 
+# The bodies a force may act on, by vehicle (the MJCF's, tests/test_perturbations.py).
+BODIES = {
+    "unicycle": ("chassis", "wheel_left", "wheel_right"),
+    "motorcycle": ("rear_frame", "rear_wheel", "fork", "front_wheel"),
+}
+# Size of a force [N] or torque [N m], an impulse [N s] or angular impulse [N m s]: beyond
+# it a number is a typo.
+FORCE_MAX = 1e5
+Vec3 = tuple[Num, Num, Num]
+
+
+def _bounded_vec(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    if any(abs(c) > FORCE_MAX for c in v):
+        raise ValueError(f"entries must lie within {FORCE_MAX:g}")
+    return v
+
+
+Wrench3 = Annotated[Vec3, AfterValidator(_bounded_vec)]
+
+
+class _BodyForce(_Strict):
+    body: str
+    """The body it acts on (unicycle: chassis, wheel_left, wheel_right; motorcycle:
+    rear_frame (the frame with the rider's seat), rear_wheel, fork, front_wheel), at its
+    centre of mass, in the world frame."""
+    start: Num = Field(0.0, ge=0.0)
+    """When it starts [s]: a whole number of physics steps."""
+
+
+class PushConfig(_BodyForce):
+    """An impulse: the constant force impulse / duration over [start, start + duration)."""
+
+    kind: Literal["push"]
+    impulse: Wrench3 = (0.0, 0.0, 0.0)
+    """Linear impulse J [N s], world frame: the body's momentum changes by J (plus what
+    gravity, the contacts and the actuators add meanwhile)."""
+    angular_impulse: Wrench3 = (0.0, 0.0, 0.0)
+    """Angular impulse [N m s], world frame, about the body's centre of mass."""
+    duration: Num = Field(0.05, gt=0.0, le=10.0)
+    """[s]: a whole number of physics steps."""
+
+
+class GustConfig(_BodyForce):
+    """A step of force and torque over [start, start + duration) (to the end: no duration)."""
+
+    kind: Literal["gust"]
+    force: Wrench3 = (0.0, 0.0, 0.0)
+    """[N], world frame."""
+    torque: Wrench3 = (0.0, 0.0, 0.0)
+    """[N m], world frame."""
+    duration: Num | None = Field(None, gt=0.0)
+    """[s]: a whole number of physics steps; None: to the end of the run."""
+
+
+class _SensorFault(_Strict):
+    channels: list[str] | None = None
+    """The measured states it acts on (estimator.measure's state channels); None: all."""
+
+
+class SensorLatencyConfig(_SensorFault):
+    """Each listed channel delivers at t_k what it measured at t_k - delay."""
+
+    kind: Literal["sensor_latency"]
+    delay: Num = Field(gt=0.0, le=10.0)
+    """[s]: a whole number of control periods."""
+
+
+class DropoutConfig(_SensorFault):
+    """Measurements lost: all of the listed channels within each window, and each sample
+    with a probability (its own seeded stream)."""
+
+    kind: Literal["dropout"]
+    windows: list[tuple[Num, Num]] = Field(default_factory=list)
+    """(start [s], duration [s]) pairs, each a whole number of control periods."""
+    probability: Num = Field(0.0, ge=0.0, le=1.0)
+    """Of losing each sample of each listed channel."""
+
+
+class OutliersConfig(_SensorFault):
+    """Gross errors: each sample of each listed channel is, with probability rate, off by
+    +-size (the sign drawn at random; its own seeded stream)."""
+
+    kind: Literal["outliers"]
+    rate: Num = Field(gt=0.0, le=1.0)
+    size: Num = Field(gt=0.0, le=1e4)
+    """In the channel's unit (m, rad, rad/s, m/s)."""
+
+
+Perturbation = Annotated[
+    PushConfig | GustConfig | SensorLatencyConfig | DropoutConfig | OutliersConfig,
+    Field(discriminator="kind"),
+]
+PERTURBATION_KINDS = ("push", "gust", "sensor_latency", "dropout", "outliers")
+# The kinds a plant takes: the model plant has no bodies to push.
+PLANT_KINDS = {
+    "mujoco": PERTURBATION_KINDS,
+    "model": ("sensor_latency", "dropout", "outliers"),
+}
+
+
 class DisturbanceConfig(_Strict):
     """External disturbances of the true plant (the seed's Table 7.2)."""
 
     input_noise_std: list[Num] | None = None
     """Per-input standard deviation of white noise added to the applied input (seeded),
     in each input's unit, in [0, INPUT_NOISE_MAX]."""
+    perturbations: list[Perturbation] = Field(default_factory=list, max_length=64)
+    """Pushes, gusts and sensor faults (harness/perturbations.py), each with its timing;
+    the random ones each draw from their own stream (the i-th from child 3 + i of the
+    seed's SeedSequence), so adding one changes no other stream's draws."""
 
     @field_validator("input_noise_std")
     @classmethod
@@ -557,9 +661,83 @@ class Scenario(_Strict):
             raise ValueError("estimator.kind dkf is defined for the unicycle only")
         return self
 
+    @model_validator(mode="after")
+    def _check_perturbations(self) -> Scenario:
+        check_perturbations(self)
+        return self
+
     @property
     def state_names(self) -> tuple[str, ...]:
         return STATE_NAMES[self.vehicle]
+
+
+def _steps(value: float, period: float, what: str, unit: str) -> int:
+    """value / period when it is a whole number (>= 0), else ValueError naming `what`."""
+    ratio = value / period
+    n = round(ratio)
+    if abs(ratio - n) > _EXACT * max(1.0, ratio):
+        raise ValueError(
+            f"{what}: {value:g} s is not a whole number of {unit} ({period:g} s; "
+            f"e.g. {math.floor(ratio) * period:.6g} or {(math.floor(ratio) + 1) * period:.6g})"
+        )
+    return int(n)
+
+
+def check_perturbations(scn: Scenario) -> None:
+    """ValueError, naming the field, for a perturbation the plant cannot take or whose
+    timing is not exact: an unknown body, a start at or after the run's end, a duration or
+    start not a whole number of physics steps (forces) or control periods (sensors), a
+    sensor fault without an estimator or on a channel it does not measure."""
+    period, h = 1.0 / scn.controller.rate_hz, scn.plant.timestep
+    measured = [
+        ch for ch in getattr(scn.estimator, "measure", []) if ch in STATE_NAMES[scn.vehicle]
+    ]
+    for i, p in enumerate(scn.disturbance.perturbations):
+        key = f"disturbance.perturbations.{i}"
+        if p.kind not in PLANT_KINDS[scn.plant.kind]:
+            raise ValueError(
+                f"{key}.kind: plant.kind {scn.plant.kind} cannot take a {p.kind} (it takes "
+                f"{', '.join(PLANT_KINDS[scn.plant.kind])})"
+            )
+        if isinstance(p, PushConfig | GustConfig):
+            if p.body not in BODIES[scn.vehicle]:
+                raise ValueError(
+                    f"{key}.body: {p.body!r} is not a body of the {scn.vehicle} "
+                    f"({', '.join(BODIES[scn.vehicle])})"
+                )
+            _steps(p.start, h, f"{key}.start", "physics steps plant.timestep")
+            if p.duration is not None:
+                _steps(p.duration, h, f"{key}.duration", "physics steps plant.timestep")
+            if p.start >= scn.duration - _EXACT:
+                raise ValueError(
+                    f"{key}.start: {p.start:g} s is not before the run's end ({scn.duration:g} s)"
+                )
+            continue
+        if not measured:
+            raise ValueError(
+                f"{key}.kind: a {p.kind} acts on the estimator's measured states; this "
+                "scenario measures none (estimator.kind none, or inputs only)"
+            )
+        for ch in p.channels or []:
+            if ch not in measured:
+                raise ValueError(
+                    f"{key}.channels: {ch!r} is not a measured state ({', '.join(measured)})"
+                )
+        if isinstance(p, SensorLatencyConfig):
+            n = _steps(p.delay, period, f"{key}.delay", "control periods")
+            if n < 1 or p.delay >= scn.duration - _EXACT:
+                raise ValueError(f"{key}.delay: {p.delay:g} s must lie in [one period, duration)")
+        if isinstance(p, DropoutConfig):
+            for j, (start, length) in enumerate(p.windows):
+                _steps(start, period, f"{key}.windows.{j}.0", "control periods")
+                if length <= 0.0:
+                    raise ValueError(f"{key}.windows.{j}.1: the duration must be positive")
+                _steps(length, period, f"{key}.windows.{j}.1", "control periods")
+                if start >= scn.duration - _EXACT:
+                    raise ValueError(
+                        f"{key}.windows.{j}.0: {start:g} s is not before the run's end "
+                        f"({scn.duration:g} s)"
+                    )
 
 
 def check_sensor_rates(rates: list[float], control_rate_hz: float, duration: float) -> None:
@@ -656,6 +834,8 @@ def _loc_parts(loc: tuple[Any, ...]) -> tuple[str, ...]:
             continue
         if len(parts) == 1 and parts[0] in KINDS and text in KINDS[parts[0]]:
             continue  # the kind's tag: ("controller", "hinf", "rho") is controller.rho
+        if len(parts) >= 2 and parts[-2] == "perturbations" and text in PERTURBATION_KINDS:
+            continue  # disturbance.perturbations.0.push.body is ...perturbations.0.body
         parts.append(text)
     return tuple(parts)
 
@@ -694,6 +874,8 @@ def _one_line(err: ValidationError) -> str:
     elif kind in ("union_tag_invalid", "union_tag_not_found"):
         section = loc_parts[0] if loc_parts else ""
         kinds = list(KINDS.get(section, {}))
+        if len(loc_parts) >= 3 and loc_parts[-3] == "perturbations":
+            kinds = list(PERTURBATION_KINDS)
         got = first.get("input", {})
         tag = got.get("kind") if isinstance(got, dict) else None
         listed = ", ".join(repr(k) for k in kinds[:-1]) + f" or {kinds[-1]!r}" if kinds else ""
@@ -831,9 +1013,16 @@ def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]
         parts, value = parse_override(text)
         node: Any = tree
         for p in parts[:-1]:
+            if isinstance(node, list):  # a list's entry by its index (perturbations.0.start)
+                node = node[_list_index(node, p, parts)]
+                continue
             if not isinstance(node, dict):
                 raise ScenarioError(one_line(f"--set {'.'.join(parts)}: {p} is not a mapping"))
             node = node.setdefault(p, {})
+        if isinstance(node, list):
+            node[_list_index(node, parts[-1], parts)] = value
+            set_by_override.add(tuple(parts))
+            continue
         if not isinstance(node, dict):
             raise ScenarioError(one_line(f"--set {'.'.join(parts)}: parent is not a mapping"))
         if len(parts) == 2 and parts[0] in KINDS and parts[1] == "kind":
@@ -841,6 +1030,15 @@ def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]
         node[parts[-1]] = value
         set_by_override.add(tuple(parts))
     return tree
+
+
+def _list_index(node: list[Any], p: str, parts: list[str]) -> int:
+    """The index p of an entry of the list node, or ScenarioError naming the key."""
+    if not p.isdigit() or int(p) >= len(node):
+        raise ScenarioError(
+            one_line(f"--set {'.'.join(parts)}: {p} is not an index of a list of {len(node)}")
+        )
+    return int(p)
 
 
 def _switch_kind(section: dict[str, Any], name: str, kind: Any, kept: set[tuple[str, ...]]) -> None:

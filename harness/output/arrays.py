@@ -66,6 +66,9 @@ class RunArrays:
     ctrl_Q: (n x n) the controller's Q; ctrl_L: (n x k) its L (None: I).
     at_limit: (N x m) bool, each input's actuators at a limit at the end of the step's
       period (plants with limits: the MuJoCo ones).
+    d_wrench: (N x 6) the injected disturbance d(t): the mean force [N] and torque [N m]
+      (world frame) that the scenario's pushes and gusts applied over step k's period,
+      summed over them (the last row 0); None without a push or gust.
     """
 
     state_names: tuple[str, ...]
@@ -99,6 +102,7 @@ class RunArrays:
     ctrl_Q: FloatArray | None = None
     ctrl_L: FloatArray | None = None
     at_limit: np.ndarray | None = None
+    d_wrench: FloatArray | None = None
 
     @staticmethod
     def allocate(
@@ -206,7 +210,9 @@ _ARRAY_FIELDS = (
 )
 # Per-step arrays (trimmed with the run) and static ones of the consistency and
 # attenuation checks.
-_CHECK_SERIES = ("P_hat", "x_prior", "P_prior", "z_meas", "P_ctrl", "A_lin", "B_lin", "at_limit")
+_CHECK_SERIES = (
+    "P_hat", "x_prior", "P_prior", "z_meas", "P_ctrl", "A_lin", "B_lin", "at_limit", "d_wrench",
+)  # fmt: skip
 _CHECK_STATIC = ("meas_std", "ctrl_Q", "ctrl_L")
 # The .npz key prefix of a diagnostic series ("diag__controller.e_x").
 _DIAG = "diag__"

@@ -56,14 +56,20 @@ def flat_rows(ctrl: object, ref: TabulatedReference, t: FloatArray) -> FloatArra
 
 
 def sensors_record(
-    sensors: SensorSet | None, n_steps: int, rng: np.random.Generator, rng_odo: np.random.Generator
+    sensors: SensorSet | None,
+    n_steps: int,
+    rng: np.random.Generator,
+    rng_odo: np.random.Generator,
+    n: int,
 ) -> Sensors:
-    """The sensors' record, with their noise of every control step (one row a step)."""
+    """The sensors' record, with their noise of every control step (one row a step), and
+    no faults (harness/perturbations.py `sensor_faults` adds them); n: the state size."""
     i64 = np.int64
     if sensors is None:
         z = np.zeros(0, dtype=i64)
         return Sensors(z, np.zeros(0), z, np.zeros(0, dtype=bool), np.zeros((n_steps, 0)),
-                       z, np.zeros(0), z, np.zeros((n_steps, 0)))  # fmt: skip
+                       z, np.zeros(0), z, np.zeros((n_steps, 0)), z, np.zeros((1, n)),
+                       np.zeros((n_steps, 0), dtype=np.bool_), np.zeros((n_steps, 0)))  # fmt: skip
     st, ins = sensors.state, sensors.inputs
     noise = rng.standard_normal((n_steps, len(st.idx)))
     in_noise = (
@@ -79,6 +85,10 @@ def sensors_record(
         in_std=np.asarray(ins.std, dtype=np.float64),
         in_every=ins.every.astype(i64),
         in_noise=in_noise,
+        lag=np.zeros(len(st.idx), dtype=i64),
+        buf=np.zeros((1, n)),
+        drop=np.zeros((n_steps, len(st.idx)), dtype=np.bool_),
+        extra=np.zeros((n_steps, len(st.idx))),
     )
 
 

@@ -44,6 +44,11 @@ class Sensors(NamedTuple):
     control steps, whether each is an angle; noise (n_steps x k): standard normal draws.
     in_idx, in_std, in_every (k_in,), in_noise (n_steps x k_in): the same for the input
     channels (odometry, gyro), which replace the commanded input in the prediction.
+    Sensor faults (harness/perturbations.py), all zero / False without them: lag (k,) the
+    delay of each state channel in control steps; buf (depth x n): the ring buffer of the
+    true states of the last depth = max(lag) + 1 steps (row k % depth holds step k);
+    drop (n_steps x k): the samples lost (dropout); extra (n_steps x k): the error added
+    to each sample (outliers), both indexed by the step the sample was taken.
     """
 
     idx: np.ndarray
@@ -55,6 +60,10 @@ class Sensors(NamedTuple):
     in_std: FloatArray
     in_every: np.ndarray
     in_noise: FloatArray
+    lag: np.ndarray
+    buf: FloatArray
+    drop: np.ndarray
+    extra: FloatArray
 
 
 class Run(NamedTuple):
@@ -115,21 +124,39 @@ def check(k: int, p: object, log: Log, geoms: np.ndarray, run: Run) -> tuple[int
 
 
 @kernel
+def delivered(k: int, s: Sensors, c: int) -> int:
+    """The step j whose sample channel c delivers at step k (j = k - lag[c], due at j, not
+    dropped), or -1 when it delivers none."""
+    j = k - s.lag[c]
+    if j < 0 or j % s.every[c] != 0 or s.drop[j, c]:
+        return -1
+    return j
+
+
+@kernel
 def measure(k: int, s: Sensors, x: FloatArray) -> tuple[FloatArray, np.ndarray]:
-    """(z, idx) due at step k: x[idx] plus noise, angles wrapped (`sensors.Channels.sample`)."""
+    """(z, idx) delivered at step k (`sensors.Channels.sample`): for each channel c the
+    sample of step j = k - lag[c] (x_j taken from the ring buffer, x_j = x at step k itself
+    without latency), z = x_j[idx] + noise_j std + extra_j, angles wrapped; none where the
+    sample of j is not due or was dropped. Called once a step: it stores x in the buffer."""
+    depth = s.buf.shape[0]
+    s.buf[k % depth] = x
     n_due = 0
     for c in range(len(s.idx)):
-        if k % s.every[c] == 0:
+        if delivered(k, s, c) >= 0:
             n_due += 1
     z = np.empty(n_due)
     idx = np.empty(n_due, dtype=np.int64)
-    j = 0
+    i = 0
     for c in range(len(s.idx)):
-        if k % s.every[c] == 0:
-            v = x[s.idx[c]] + s.noise[k, c] * s.std[c]
-            z[j] = vehicles.wrap(v) if s.angle[c] else v
-            idx[j] = s.idx[c]
-            j += 1
+        j = delivered(k, s, c)
+        if j >= 0:
+            v = s.buf[j % depth, s.idx[c]] + s.noise[j, c] * s.std[c]
+            if s.extra[j, c] != 0.0:
+                v += s.extra[j, c]
+            z[i] = vehicles.wrap(v) if s.angle[c] else v
+            idx[i] = s.idx[c]
+            i += 1
     return z, idx
 
 

@@ -23,6 +23,7 @@ import numpy as np
 from unimoto.harness.output.arrays import GeomVisual
 from unimoto.harness.plants import failures as fc
 from unimoto.harness.plants.base import PlantFailure, plant_kernels
+from unimoto.harness.plants.forces import Forces, apply_forces, no_forces
 from unimoto.harness.plants.geometry import body_names, visual_geoms
 from unimoto.harness.plants.health import UNSTABLE_INDICES, route_warnings
 from unimoto.harness.plants.limits import ActuatorLimits
@@ -121,6 +122,8 @@ class UnicycleRecord(NamedTuple):
     cmd (2,): the wheel-speed commands on the servos [rad/s]; theta (1,): the unwrapped
     heading [rad]; limited (1,): a wheel at a limit at the end of the last advance;
     bad_input (1,): the last advance was given a non-finite input (a latched failure).
+    forces: the run's pushes and gusts (harness/plants/forces.py), applied before each
+    physics step.
     """
 
     m_addr: int
@@ -148,6 +151,7 @@ class UnicycleRecord(NamedTuple):
     theta: FloatArray
     limited: np.ndarray
     bad_input: np.ndarray
+    forces: Forces
 
 
 @kernel
@@ -207,11 +211,13 @@ def unicycle_advance(p: UnicycleRecord, u: FloatArray, duration: float) -> None:
             cmd[:] = rate_limit(cmd, targets, p.max_step)
             ctrl[act[0]] = cmd[0]
             ctrl[act[1]] = cmd[1]
+            apply_forces(p.forces)
             mj_step(p.m_addr, p.d_addr)
             done += 1
         else:
             chunk = min(steps - done, p.unwrap_steps)
             for _ in range(chunk):
+                apply_forces(p.forces)
                 mj_step(p.m_addr, p.d_addr)
             done += chunk
         heading = yaw(qpos[i0 + 3], qpos[i0 + 4], qpos[i0 + 5], qpos[i0 + 6])
@@ -347,6 +353,7 @@ class MujocoUnicyclePlant:
             theta=np.zeros(1),
             limited=np.zeros(1, dtype=np.bool_),
             bad_input=np.zeros(1, dtype=np.bool_),
+            forces=no_forces(d.xfrc_applied),
         )
         self.reset(np.zeros(3), np.zeros(2))
 

@@ -22,6 +22,7 @@ import numpy as np
 from unimoto.harness.output.arrays import GeomVisual
 from unimoto.harness.plants import failures as fc
 from unimoto.harness.plants.base import ROLL_LIMIT_RAD, PlantFailure
+from unimoto.harness.plants.forces import no_forces
 from unimoto.harness.plants.geometry import body_names, visual_geoms
 from unimoto.harness.plants.health import UNSTABLE_INDICES, route_warnings
 from unimoto.harness.plants.limits import ActuatorLimits
@@ -183,6 +184,7 @@ class MujocoMotorcyclePlant:
             bounds=np.array([lim.force_lo, lim.force_hi, lim.ctrl_lo, lim.ctrl_hi]),
             sp=np.array([0.0, 0.0, self._r]),
             saturated=np.zeros(3, dtype=np.bool_),
+            forces=no_forces(d.xfrc_applied),
         )
         self.body_names: tuple[str, ...] = body_names(m)
         self.geoms: list[GeomVisual] = visual_geoms(m)

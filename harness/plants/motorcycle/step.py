@@ -18,6 +18,7 @@ import numpy as np
 
 from unimoto.harness.plants import failures as fc
 from unimoto.harness.plants.base import plant_kernels
+from unimoto.harness.plants.forces import Forces, apply_forces
 from unimoto.harness.plants.mjcalls import mj_kinematics, mj_step
 from unimoto.harness.plants.motorcycle.frame import ground_contact, rolling_radius
 from unimoto.models.base import FloatArray
@@ -39,7 +40,8 @@ class MotorcycleRecord(NamedTuple):
     roll_limit [rad]; bounds (4 x 3): the actuators' force_lo, force_hi, ctrl_lo, ctrl_hi.
     State: sp (3,) = the speed set-point v_sp [m/s], the steering set-point delta_sp [rad]
     and the rolling radius [m] of the last advance; saturated (3,): each actuator at a limit
-    at the end of the last advance.
+    at the end of the last advance. forces: the run's pushes and gusts
+    (harness/plants/forces.py), applied before each physics step.
     """
 
     m_addr: int
@@ -71,6 +73,7 @@ class MotorcycleRecord(NamedTuple):
     bounds: FloatArray
     sp: FloatArray
     saturated: np.ndarray
+    forces: Forces
 
 
 @kernel
@@ -146,6 +149,7 @@ def motorcycle_advance(p: MotorcycleRecord, u: FloatArray, duration: float) -> N
         ctrl[act[0]] = v_sp / r_roll  # rear wheel rate [rad/s]
         ctrl[act[1]] = delta_sp  # steering angle [rad]
         ctrl[act[2]] = delta_dot  # steering rate [rad/s]
+        apply_forces(p.forces)
         mj_step(p.m_addr, p.d_addr)
     mj_kinematics(p.m_addr, p.d_addr)
     p.sp[0], p.sp[1], p.sp[2] = v_sp, delta_sp, r_roll

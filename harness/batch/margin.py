@@ -1,0 +1,214 @@
+"""`unimoto margin`: the largest value of one scenario key that a run survives, by bisection.
+
+A value v survives when the run with KEY = v is `ok` for every one of N seeds (the worst
+case), and, with ceilings given, each named state's late RMSE is at most its ceiling. The
+search assumes survival is monotone in v (it holds below the margin, fails above):
+
+    lo = LO must survive (else the margin is below the range), hi = HI must fail (else it
+    is at least HI); while hi > lo (1 + tol): v = sqrt(lo hi) (lo > 0; else (lo + hi) / 2),
+    survives ? lo = v : hi = v.
+
+It ends by running lo (1 + tol) itself, so the answer is a checked bracket: the margin
+passes and margin (1 + tol) fails. A probe above a failure that passes again is reported
+(`monotone: false`). The seeds of one value run on the batch pool (workers.run_all); the
+values one after another. Every decision depends on the runs' figures only, so the same
+command gives the same table.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from unimoto.harness.batch.workers import run_all, worker_plants
+from unimoto.harness.loop import StopFlag
+from unimoto.harness.plants.cache import PlantCache
+from unimoto.models.errors import ScenarioError
+
+
+@dataclass(frozen=True)
+class Probe:
+    """One value tried: per seed its status and late RMSE of the ceilinged states."""
+
+    value: float
+    survived: bool
+    statuses: tuple[str, ...]
+    late_rmse: tuple[dict[str, float | None], ...]
+
+
+@dataclass(frozen=True)
+class Margin:
+    """The answer: margin (None: even LO fails), above (the failing value, None: HI passes),
+    whether the bracket margin / margin (1 + tol) was checked, and every probe in order."""
+
+    key: str
+    lo: float
+    hi: float
+    tol: float
+    seeds: tuple[int, ...]
+    margin: float | None
+    above: float | None
+    monotone: bool
+    probes: list[Probe] = field(default_factory=list)
+
+    @property
+    def bracketed(self) -> bool:
+        """The margin passed and margin (1 + tol) failed, both run."""
+        if self.margin is None or self.above is None or not self.monotone:
+            return False
+        return self.above <= self.margin * (1.0 + self.tol) * (1.0 + 1e-12)
+
+
+def margin_job(
+    source: str,
+    overrides: tuple[str, ...],
+    backend: str,
+    plants: PlantCache | None = None,
+    stop: StopFlag | None = None,
+) -> dict[str, Any]:
+    """One run of a probe (here, or in a pool's worker): its status and late RMSE."""
+    from unimoto.harness.run import run
+    from unimoto.harness.scenario import load_named
+
+    try:
+        scn = load_named(source, list(overrides))
+        out = run(
+            scenario=scn,
+            out_dir=None,
+            source=source,
+            plants=plants if plants is not None else worker_plants(),
+            stop=stop,
+            backend=backend,  # type: ignore[arg-type]
+        )
+    except ScenarioError as exc:
+        return {"status": "error", "message": str(exc), "late_rmse": {}}
+    return {"status": out.metrics["status"], "late_rmse": out.metrics.get("late_rmse", {})}
+
+
+def _survives(result: dict[str, Any], ceilings: dict[str, float]) -> bool:
+    if result is None or not isinstance(result, dict) or result.get("status") != "ok":
+        return False
+    late = result.get("late_rmse", {})
+    return all(late.get(k) is not None and late[k] <= c for k, c in ceilings.items())
+
+
+def find_margin(
+    source: str,
+    key: str,
+    lo: float,
+    hi: float,
+    *,
+    seeds: Sequence[int],
+    tol: float = 0.05,
+    ceilings: dict[str, float] | None = None,
+    overrides: Sequence[str] = (),
+    jobs: int = 1,
+    backend: str = "auto",
+    stop: StopFlag | None = None,
+    max_probes: int = 40,
+) -> Margin:
+    """The margin of `key` in [lo, hi] (0 <= lo < hi; see the module's text)."""
+    if not (0.0 <= lo < hi) or tol <= 0.0:
+        raise ScenarioError(f"--range {lo:g} {hi:g} --tol {tol:g}: need 0 <= LO < HI, TOL > 0")
+    ceilings = dict(ceilings or {})
+    stop = stop if stop is not None else StopFlag()
+    probes: list[Probe] = []
+    known: dict[float, bool] = {}
+
+    def survives(v: float) -> bool:
+        if v in known:
+            return known[v]
+        calls = [(source, (*overrides, f"{key}={v!r}", f"seed={s}"), backend) for s in seeds]
+        results = run_all(margin_job, calls, jobs=jobs, stop=stop)
+        errors = [r for r in results if isinstance(r, dict) and r.get("status") == "error"]
+        if errors:
+            raise ScenarioError(str(errors[0]["message"]))
+        ok = all(_survives(r, ceilings) for r in results)
+        probes.append(
+            Probe(
+                value=v,
+                survived=ok,
+                statuses=tuple(str(r.get("status")) if r else "not run" for r in results),
+                late_rmse=tuple(
+                    {k: (r or {}).get("late_rmse", {}).get(k) for k in ceilings} for r in results
+                ),
+            )
+        )
+        known[v] = ok
+        return ok
+
+    def answer(margin: float | None, above: float | None, monotone: bool = True) -> Margin:
+        return Margin(key, lo, hi, tol, tuple(seeds), margin, above, monotone, probes)
+
+    if not survives(lo):
+        return answer(None, lo)
+    if survives(hi):
+        return answer(hi, None)
+    a, b = lo, hi  # a survives, b fails
+    for _ in range(max_probes):
+        if a > 0.0 and b <= a * (1.0 + tol):
+            edge = a * (1.0 + tol)  # >= b: it fails unless survival is not monotone
+            if survives(edge):
+                return answer(a, b, monotone=False)
+            return answer(a, edge)
+        if a == 0.0 and b <= tol:  # zero passes, b <= tol fails: the margin is zero
+            return answer(0.0, b)
+        v = math.sqrt(a * b) if a > 0.0 else 0.5 * (a + b)
+        if survives(v):
+            a = v
+        else:
+            b = v
+    return answer(a, b)
+
+
+def table(m: Margin) -> str:
+    """The probes and the answer, as text (what `unimoto margin` prints and writes)."""
+    rows = [f"margin of {m.key} over seeds {list(m.seeds)} (tol {m.tol:g})"]
+    rows.append(f"{'value':>14}  survived  statuses")
+    for p in m.probes:
+        late = (
+            ""
+            if not any(p.late_rmse)
+            else "  late "
+            + " ".join(
+                ",".join(f"{k}={v:.3g}" if v is not None else f"{k}=-" for k, v in d.items())
+                for d in p.late_rmse
+            )
+        )
+        rows.append(f"{p.value:>14.6g}  {'yes' if p.survived else 'no':>8}  "
+                    f"{' '.join(p.statuses)}{late}")  # fmt: skip
+    if m.margin is None:
+        rows.append(f"margin: below {m.lo:g} (the range's low end fails)")
+    elif m.above is None:
+        rows.append(f"margin: at least {m.hi:g} (the range's high end passes)")
+    else:
+        rows.append(
+            f"margin: {m.margin:.6g} passes, {m.above:.6g} fails"
+            + ("" if m.monotone else " (not monotone: a larger value passed again)")
+        )
+    return "\n".join(rows)
+
+
+def as_json(m: Margin) -> dict[str, Any]:
+    """The margin as the JSON `unimoto margin` writes."""
+    return {
+        "key": m.key,
+        "range": [m.lo, m.hi],
+        "tol": m.tol,
+        "seeds": list(m.seeds),
+        "margin": m.margin,
+        "above": m.above,
+        "bracketed": m.bracketed,
+        "monotone": m.monotone,
+        "probes": [
+            {
+                "value": p.value,
+                "survived": p.survived,
+                "statuses": list(p.statuses),
+                "late_rmse": list(p.late_rmse),
+            }
+            for p in m.probes
+        ],
+    }

@@ -1,0 +1,159 @@
+"""A scenario's perturbations as the records the pipeline's kernels apply them from.
+
+Everything random is drawn here, before the run, each perturbation from its own generator
+(`streams`), so a run's other draws do not depend on which perturbations it has:
+
+- push / gust: a `Forces` record (harness/plants/forces.py) installed in the MuJoCo
+  plant's record; its advance kernel sets xfrc_applied before every physics step. A push
+  of impulse J over T seconds is the force F = J / T over the T / h physics steps of
+  [start, start + T).
+- sensor_latency, dropout, outliers: the sensors' record (harness/pipeline/stages.py
+  `Sensors`: lag, buf, drop, extra), read by the `measure` kernel.
+
+`describe` lists them, with their parameters, for the metrics JSON.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from unimoto.harness.pipeline.stages import Sensors
+from unimoto.harness.plants.forces import Forces
+from unimoto.harness.scenario import (
+    DropoutConfig,
+    GustConfig,
+    OutliersConfig,
+    Perturbation,
+    PushConfig,
+    Scenario,
+    SensorLatencyConfig,
+)
+
+# The scenario's own streams: sensor noise, input noise, odometry noise (harness/loop.py).
+BASE_STREAMS = 3
+
+
+def streams(seed: int, count: int) -> list[np.random.SeedSequence]:
+    """The seed's children: BASE_STREAMS of the loop, then one per perturbation.
+
+    SeedSequence.spawn(n)'s first children do not depend on n, so the loop's three streams
+    draw what they drew before perturbations existed, and the i-th perturbation draws from
+    child BASE_STREAMS + i whatever the others are."""
+    return np.random.SeedSequence(seed).spawn(BASE_STREAMS + count)
+
+
+def _steps(seconds: float, period: float) -> int:
+    """A time [s] in whole periods (the scenario checked that it is whole)."""
+    return int(round(seconds / period))
+
+
+def forces_record(
+    perts: Sequence[Perturbation],
+    *,
+    xfrc: np.ndarray,
+    body_names: tuple[str, ...],
+    timestep: float,
+    per_period: int,
+    n_steps: int,
+    applied: np.ndarray,
+) -> Forces:
+    """The Forces of the pushes and gusts among perts.
+
+    xfrc (nbody x 6): the plant's MjData.xfrc_applied; body_names: its bodies 1..nbody-1;
+    timestep: its physics step h [s]; per_period: physics steps a control period;
+    applied (N x 6): where the mean wrench of each period goes (zeroed here).
+    """
+    body, start, stop, wrench = [], [], [], []
+    end = n_steps * per_period
+    for p in perts:
+        if isinstance(p, PushConfig):
+            T = p.duration
+            # F = J / T, tau = L / T over T / h steps: sum_i h F = J.
+            w = np.concatenate([np.asarray(p.impulse), np.asarray(p.angular_impulse)]) / T
+            length: int | None = _steps(T, timestep)
+        elif isinstance(p, GustConfig):
+            w = np.concatenate([np.asarray(p.force), np.asarray(p.torque)])
+            length = None if p.duration is None else _steps(p.duration, timestep)
+        else:
+            continue
+        i0 = _steps(p.start, timestep)
+        body.append(body_names.index(p.body) + 1)  # MuJoCo's body id (0 is the world)
+        start.append(i0)
+        stop.append(end if length is None else min(end, i0 + length))
+        wrench.append(w.astype(np.float64))
+    applied[:] = 0.0
+    i64 = np.int64
+    return Forces(
+        xfrc=xfrc,
+        body=np.array(body, dtype=i64),
+        start=np.array(start, dtype=i64),
+        stop=np.array(stop, dtype=i64),
+        wrench=np.array(wrench, dtype=np.float64).reshape(len(wrench), 6),
+        step=np.zeros(1, dtype=i64),
+        per_period=per_period,
+        applied=applied,
+    )
+
+
+def has_forces(scn: Scenario) -> bool:
+    """Whether the scenario pushes a body."""
+    return any(isinstance(p, PushConfig | GustConfig) for p in scn.disturbance.perturbations)
+
+
+def sensor_faults(
+    s: Sensors,
+    scn: Scenario,
+    seeds: Sequence[np.random.SeedSequence],
+    *,
+    n: int,
+    n_steps: int,
+    dt: float,
+) -> Sensors:
+    """The sensors' record with the scenario's latency, dropout and outliers.
+
+    seeds: the perturbations' own (`streams(...)[BASE_STREAMS:]`, one per perturbation);
+    n: the state size; dt: the control period [s]. A channel list names states; None
+    means every state channel. Two latencies on a channel add up.
+    """
+    k = len(s.idx)
+    names = scn.state_names
+    lag = np.zeros(k, dtype=np.int64)
+    drop = np.zeros((n_steps, k), dtype=np.bool_)
+    extra = np.zeros((n_steps, k))
+    for p, seq in zip(scn.disturbance.perturbations, seeds, strict=True):
+        if not isinstance(p, SensorLatencyConfig | DropoutConfig | OutliersConfig):
+            continue
+        listed = np.array(
+            [p.channels is None or names[int(i)] in p.channels for i in s.idx], dtype=bool
+        )
+        if isinstance(p, SensorLatencyConfig):
+            lag[listed] += _steps(p.delay, dt)
+            continue
+        rng = np.random.default_rng(seq)
+        if isinstance(p, DropoutConfig):
+            for start, length in p.windows:
+                a = _steps(start, dt)
+                drop[a : a + _steps(length, dt), listed] = True
+            if p.probability > 0.0:
+                # Drawn for every channel, listed or not: the draws do not depend on the list.
+                lost = rng.random((n_steps, k)) < p.probability
+                drop |= lost & listed
+        else:
+            hit = rng.random((n_steps, k)) < p.rate
+            sign = np.where(rng.random((n_steps, k)) < 0.5, -1.0, 1.0)
+            extra += np.where(hit & listed, p.size * sign, 0.0)
+    depth = int(lag.max()) + 1 if k else 1
+    return s._replace(lag=lag, buf=np.zeros((depth, n)), drop=drop, extra=extra)
+
+
+def describe(scn: Scenario) -> list[dict[str, Any]]:
+    """Each perturbation with its parameters (the metrics JSON's `perturbations`)."""
+    out = []
+    for i, p in enumerate(scn.disturbance.perturbations):
+        d = p.model_dump()
+        d["stream"] = BASE_STREAMS + i if isinstance(p, DropoutConfig | OutliersConfig) else None
+        out.append(d)
+    return out
