@@ -1,0 +1,225 @@
+"""Perturbations of the true plant (issue 20): pushes, sensor latency, dropout, outliers.
+
+Physics checks: a push of impulse J on a free body changes its momentum by J; a latency of
+k control periods shifts the measured series by exactly k samples; the random faults are
+deterministic per seed and draw from their own streams. Bad input is refused with one line
+naming the field. All on the interpreted backend (the same kernels as the compiled one).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+import unimoto
+from unimoto.harness import perturbations
+from unimoto.harness.build import build
+from unimoto.harness.cli import main
+from unimoto.harness.loop import _Loop
+from unimoto.harness.pipeline import stages
+from unimoto.harness.pipeline.records import sensors_record
+from unimoto.harness.plants.forces import apply_forces
+from unimoto.harness.plants.geometry import body_names
+from unimoto.harness.scenario import BODIES, load_named
+from unimoto.harness.sensors import Sensors as SensorSet
+from unimoto.harness.shipped import mjcf_path
+from unimoto.models.errors import ScenarioError
+from unimoto.models.unicycle import unicycle_model
+
+FREE_BODY = """
+<mujoco>
+  <option timestep="0.001" gravity="0 0 0"/>
+  <worldbody>
+    <body name="box" pos="0 0 1">
+      <freejoint/>
+      <geom type="box" size="0.2 0.1 0.05" mass="7.5" contype="0" conaffinity="0"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+PUSH = "{kind: push, body: chassis, impulse: [3, -20, 0], start: 1.0, duration: 0.05}"
+
+
+def test_push_changes_a_free_bodys_momentum_by_its_impulse() -> None:
+    """m (v1 - v0) = J = F T over the push's T / h physics steps (within 1 %: exact here)."""
+    m = mujoco.MjModel.from_xml_string(FREE_BODY)
+    d = mujoco.MjData(m)
+    scn = load_named(
+        "unicycle_circle",
+        ["disturbance.perturbations=[" + PUSH.replace("chassis", "wheel_left") + "]"],
+    )
+    # The box stands in for wheel_left (body 1 of this model: its name list is the box's).
+    fr = perturbations.forces_record(
+        scn.disturbance.perturbations,
+        xfrc=d.xfrc_applied,
+        body_names=("wheel_left",),
+        timestep=0.001,
+        per_period=10,
+        n_steps=200,
+        applied=np.zeros((201, 6)),
+    )
+    mass = float(m.body_mass[1])
+    p0 = mass * d.qvel[:3].copy()
+    for _ in range(2000):
+        apply_forces(fr)
+        mujoco.mj_step(m, d)
+    dp = mass * d.qvel[:3] - p0
+    J = np.array([3.0, -20.0, 0.0])
+    assert np.allclose(dp, J, rtol=0.01, atol=0.01 * np.linalg.norm(J))
+    assert np.max(np.abs(dp - J)) < 1e-9  # semi-implicit Euler delivers sum h F exactly
+    assert np.all(d.xfrc_applied == 0.0)  # switched off after its window
+    # d(t): 5 periods of F = J / T, nothing else; its integral is J.
+    on = np.flatnonzero(np.any(fr.applied != 0.0, axis=1))
+    assert list(on) == [100, 101, 102, 103, 104]
+    assert np.allclose(fr.applied.sum(axis=0)[:3] * 0.01, J, rtol=1e-12)
+
+
+def test_a_pushed_unicycle_records_its_disturbance() -> None:
+    out = unimoto.run(
+        "unicycle_circle",
+        overrides=["duration=2", f"disturbance.perturbations=[{PUSH}]"],
+        backend="interpreted",
+    )
+    d = out.arrays["d_wrench"]
+    assert d.shape == (201, 6)
+    assert np.allclose(d.sum(axis=0)[:3] * 0.01, [3.0, -20.0, 0.0], rtol=1e-12)
+    assert np.flatnonzero(d[:, 1]).tolist() == [100, 101, 102, 103, 104]
+    (listed,) = out.metrics["perturbations"]
+    assert listed["kind"] == "push" and listed["impulse"] == [3.0, -20.0, 0.0]
+    base = unimoto.run("unicycle_circle", overrides=["duration=2"], backend="interpreted")
+    # Before the push the runs are the same bits; after it the robot is off the other's path.
+    assert np.array_equal(out.arrays["x"][:101], base.arrays["x"][:101])
+    assert np.max(np.abs(out.arrays["x"][110:, 1] - base.arrays["x"][110:, 1])) > 1e-3
+
+
+def test_bodies_table_is_the_mjcf_s() -> None:
+    for vehicle in ("unicycle", "motorcycle"):
+        m = mujoco.MjModel.from_xml_path(str(mjcf_path(f"{vehicle}.xml")))
+        assert body_names(m) == BODIES[vehicle]
+
+
+def _sensors(n_steps: int, lag: int) -> stages.Sensors:
+    model = unicycle_model()
+    ss = SensorSet.build(model, ["x", "y", "theta"], [0.1, 0.2, 0.05], None, 10.0)
+    rng = np.random.default_rng(7)
+    s = sensors_record(ss, n_steps, rng, np.random.default_rng(8), 3)
+    depth = lag + 1
+    return s._replace(lag=np.full(3, lag, dtype=np.int64), buf=np.zeros((depth, 3)))
+
+
+@pytest.mark.parametrize("lag", [1, 3, 7])
+def test_latency_shifts_the_measured_series_by_exactly_k_samples(lag: int) -> None:
+    n = 40
+    xs = np.column_stack([np.arange(n) * 0.5, np.sin(np.arange(n)), np.arange(n) * 0.3 - 3.0])
+    s0, sk = _sensors(n, 0), _sensors(n, lag)
+    z0 = [stages.measure(k, s0, xs[k].copy()) for k in range(n)]
+    zk = [stages.measure(k, sk, xs[k].copy()) for k in range(n)]
+    for k in range(n):
+        if k < lag:
+            assert len(zk[k][0]) == 0  # nothing measured yet
+        else:
+            assert np.array_equal(zk[k][0], z0[k - lag][0])  # bit for bit
+            assert np.array_equal(zk[k][1], z0[k - lag][1])
+
+
+def test_latency_in_a_run_delivers_the_state_of_k_periods_before() -> None:
+    """z_meas[k] - noise[k - 3] std = x[k - 3] (the measured rows of the run's own arrays)."""
+    common = ["duration=1", "estimator.rate_hz=null"]
+    lat = "disturbance.perturbations=[{kind: sensor_latency, delay: 0.03}]"
+    out = unimoto.run("unicycle_hinf_hinfkf", overrides=[*common, lat], backend="interpreted")
+    scn = load_named("unicycle_hinf_hinfkf", common)
+    idx = [scn.state_names.index(c) for c in scn.estimator.measure if c in scn.state_names]  # type: ignore[union-attr]
+    std = np.array(scn.estimator.noise_std)[: len(idx)]  # type: ignore[union-attr]
+    noise = np.random.default_rng(perturbations.streams(scn.seed, 1)[0]).standard_normal(
+        (100, len(idx))
+    )
+    z, x = out.arrays["z_meas"], out.arrays["x"]
+    assert np.all(np.isnan(z[:3, idx]))
+    for k in range(3, 100):
+        v = x[k - 3, idx] + noise[k - 3] * std
+        assert np.allclose(z[k, idx], v, rtol=0, atol=1e-12)
+
+
+def _loop(overrides: list[str]) -> _Loop:
+    scn = load_named("unicycle_hinf_hinfkf", ["duration=2", *overrides])
+    return _Loop(scn, build(scn), "interpreted", None)
+
+
+DROP = "{kind: dropout, probability: 0.3, windows: [[0.5, 0.2]], channels: [x]}"
+OUTL = "{kind: outliers, rate: 0.1, size: 2.0}"
+
+
+def test_dropout_and_outliers_are_seeded_and_their_own_streams() -> None:
+    base = _loop([])
+    one = _loop([f"disturbance.perturbations=[{DROP}]"])
+    again = _loop([f"disturbance.perturbations=[{DROP}]"])
+    two = _loop([f"disturbance.perturbations=[{DROP}, {OUTL}]"])
+    other_seed = _loop(["seed=1", f"disturbance.perturbations=[{DROP}]"])
+    # The loop's own streams do not move when perturbations are added.
+    for lp in (one, two):
+        assert np.array_equal(lp.sensors.noise, base.sensors.noise)
+        assert np.array_equal(lp.sensors.in_noise, base.sensors.in_noise)
+        assert np.array_equal(lp.run.u_noise, base.run.u_noise)
+    # Deterministic per seed; adding the outliers changes none of the dropout's draws.
+    assert np.array_equal(one.sensors.drop, again.sensors.drop)
+    assert np.array_equal(two.sensors.drop, one.sensors.drop)
+    assert not np.array_equal(other_seed.sensors.drop, one.sensors.drop)
+    drop = one.sensors.drop
+    assert drop[50:70, 0].all() and not drop[:, 1:].any()  # the window, on x only
+    assert abs(drop[:, 0].mean() - (0.3 * 180 + 20) / 200) < 0.1
+    assert not base.sensors.drop.any() and not np.any(base.sensors.extra)
+    extra = two.sensors.extra
+    assert set(np.unique(extra)) <= {-2.0, 0.0, 2.0}
+    assert 0.05 < np.mean(extra != 0.0) < 0.15
+    # The outliers' draws are child 3 + 1 of the seed's SeedSequence, whatever comes first.
+    alone = _loop([f"disturbance.perturbations=[{{kind: gust, body: chassis}}, {OUTL}]"])
+    assert np.array_equal(alone.sensors.extra, extra)
+
+
+def test_a_dropout_run_measures_nothing_in_its_window() -> None:
+    drop = "{kind: dropout, windows: [[0.5, 0.2]]}"
+    out = unimoto.run(
+        "unicycle_hinf_hinfkf",
+        overrides=["duration=1", "estimator.rate_hz=null", f"disturbance.perturbations=[{drop}]"],
+        backend="interpreted",
+    )
+    z = out.arrays["z_meas"]
+    assert np.all(np.isnan(z[50:70])) and np.all(np.isfinite(z[70:99, :2]))
+
+
+@pytest.mark.parametrize(
+    ("override", "field"),
+    [
+        ("[{kind: push, body: seat, impulse: [0, 1, 0]}]", "disturbance.perturbations.0.body"),
+        ("[{kind: push, body: chassis, duration: 0.0505}]", "perturbations.0.duration"),
+        ("[{kind: gust, body: chassis, start: 50}]", "disturbance.perturbations.0.start"),
+        ("[{kind: sensor_latency, delay: 0.015}]", "disturbance.perturbations.0.delay"),
+        ("[{kind: dropout, windows: [[0.5, 0.001]]}]", "disturbance.perturbations.0.windows"),
+        ("[{kind: outliers, rate: 0.1, size: 1, channels: [v]}]", "perturbations.0.channels"),
+        ("[{kind: wind}]", "disturbance.perturbations.0.kind"),
+    ],
+)
+def test_bad_perturbations_are_refused_naming_the_field(
+    override: str, field: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(ScenarioError, match=field.replace(".", r"\.")):
+        load_named("unicycle_hinf_hinfkf", [f"disturbance.perturbations={override}"])
+    code = main(["run", "unicycle_hinf_hinfkf", "--out", "/nonexistent/never",
+                 "--set", f"disturbance.perturbations={override}"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and field in err
+
+
+def test_the_model_plant_refuses_a_push_and_takes_a_latency() -> None:
+    with pytest.raises(ScenarioError, match="plant.kind model cannot take a push"):
+        load_named("unicycle_circle_onref_model", [f"disturbance.perturbations=[{PUSH}]"])
+    scn = load_named(
+        "unicycle_circle_onref_model",
+        [
+            "estimator={kind: ekf, measure: [x, y], noise_std: [0.01, 0.01]}",
+            "disturbance.perturbations=[{kind: sensor_latency, delay: 0.02}]",
+        ],
+    )
+    assert scn.disturbance.perturbations[0].kind == "sensor_latency"
