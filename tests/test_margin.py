@@ -1,0 +1,48 @@
+"""`unimoto margin`: the bisection's bracket and its reproducibility, on a cheap case (a
+lateral push on the MuJoCo robot, 0.5 s of it, interpreted backend)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from unimoto.harness.batch.margin import as_json, find_margin
+from unimoto.harness.cli import main
+
+KEY = "disturbance.perturbations.0.impulse.1"
+CHEAP = ("duration=10.5", "initial_error={}")
+
+
+def test_margin_is_bracketed_and_reproducible() -> None:
+    kw = dict(seeds=[0], tol=0.2, ceilings={"y": 0.02}, overrides=CHEAP, backend="interpreted")
+    m = find_margin("unicycle_push", KEY, 1.0, 200.0, **kw)  # type: ignore[arg-type]
+    assert m.margin is not None and m.above is not None and m.bracketed and m.monotone
+    by_value = {p.value: p for p in m.probes}
+    # The margin passed, margin (1 + tol) was run and failed.
+    assert by_value[m.margin].survived
+    assert by_value[m.above].survived is False
+    assert m.above == pytest.approx(m.margin * 1.2, rel=1e-12)
+    # Measured: 14.14 N s passes (late y RMSE 0.0176 m), 16.97 N s fails (0.0286 m).
+    assert m.margin == pytest.approx(14.1421, rel=1e-4)
+    again = find_margin("unicycle_push", KEY, 1.0, 200.0, **kw)  # type: ignore[arg-type]
+    assert as_json(again) == as_json(m)
+
+
+def test_margin_refuses_a_key_the_scenario_has_not(tmp_path: Path) -> None:
+    code = main(["margin", "unicycle_push", "--vary", "disturbance.perturbations.3.start",
+                 "--range", "1", "2", "--out", str(tmp_path)])  # fmt: skip
+    assert code == 2 and not list(tmp_path.iterdir())
+
+
+def test_margin_cli_writes_its_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["--seeds", "1", "--set", "duration=10.2", "--backend", "interpreted"]
+    code = main(["margin", "unicycle_push", "--vary", KEY, "--range", "1", "2", *args,
+                 "--out", str(tmp_path)])  # fmt: skip
+    assert code == 0
+    assert "margin: at least 2" in capsys.readouterr().out
+    (js,) = tmp_path.glob("*.json")
+    data = json.loads(js.read_text())
+    assert data["margin"] == 2.0 and data["above"] is None
+    assert [p["value"] for p in data["probes"]] == [1.0, 2.0]
