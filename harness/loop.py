@@ -26,6 +26,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from unimoto.controllers.base import StepInfo
 from unimoto.harness.build import Setup
 from unimoto.harness.output.arrays import RunArrays
 from unimoto.harness.pipeline import codes, records, stages
@@ -34,6 +35,7 @@ from unimoto.harness.pipeline.step import STEP
 from unimoto.harness.plugins import ControllerPlugin, DiagnosticSeries, EstimatorPlugin, PluginError
 from unimoto.harness.references.table import TabulatedReference
 from unimoto.harness.scenario import Scenario
+from unimoto.models.base import FloatArray
 from unimoto.models.belief import Belief
 from unimoto.models.errors import EstimatorError, RiccatiInfeasible
 from unimoto.models.kernel import DEFAULT_BACKEND, Backend, BackendChoice, entry
@@ -231,6 +233,9 @@ class _Loop:
         self.run.u_prev[:] = u0
         self.filt = records.filter_record(setup.estimator)
         self.ctrl = records.controller_record(setup.controller, model)
+        if setup.estimator is not None and self.filt is None:  # a plugin's: NIS's first prior
+            b = setup.estimator.belief
+            self._reset_belief = b if isinstance(b, Belief) else None
 
     def finish(self) -> RunArrays:
         """The arrays of the steps reached, the last sample's input and estimate filled in."""
@@ -327,67 +332,93 @@ class _Loop:
 
     def staged_steps(self, bar: Any) -> Failure | None:
         """Every step stage by stage, a plugin's Python between the stage kernels."""
-        run_ = self.run
-        stage = _Stages(self.backend)
-        p = self.setup.plant.record  # type: ignore[attr-defined]
-        s, f, c, log = self.sensors, self.filt, self.ctrl, self.log
-        stop, n, setup = self.stop, self.n_steps, self.setup
-        est = setup.estimator
-        a = self.arrays
-        for k in range(n + 1):
-            t = k * self.dt
-            stage.sample(k, p, log, t)
-            self.count = k + 1
-            code, f1, f2 = stage.check(k, p, log, self.contacts(), run_)
-            if code != codes.GO:
-                return self.failure_of_step(k, code, f1, f2)
-            if stop is not None and stop.signum is not None:
-                return Failure("interrupted", f"stopped by signal {stop.signum}", t)
-            if k == n:
-                return None
-            # estimate
-            c0 = time.perf_counter()
-            if est is not None and f is None:  # a plugin estimator
-                belief = self._plugin_estimate(k, stage)
-                if isinstance(belief, Failure):
-                    return belief
-            elif est is not None:
-                code, f1, f2 = stage.estimate(k, f, s, log, run_)
-                if code != codes.GO:
-                    return self.failure_of_step(k, code, f1, f2)
-                belief = est.belief
-            else:
-                belief = Belief.exact(a.x[k].copy(), velocity=a.vel[k].copy())
-            c1 = time.perf_counter()
-            run_.spent[stages.ESTIMATOR_S] += c1 - c0
-            # control
-            if c is None:
-                failed = self._plugin_control(k, t, belief)
-                if failed is not None:
-                    return failed
-            else:
-                fb = f if f is not None else records.belief_record(belief, a.vel[k])
-                code, f1, f2 = stage.control(k, c, fb, log, run_)
-                if code != codes.GO:
-                    return self.failure_of_step(k, code, f1, f2)
-            c2 = time.perf_counter()
-            run_.spent[stages.CONTROLLER_S] += c2 - c1
-            # advance and predict
-            stage.advance(k, p, log, run_)
-            c3 = time.perf_counter()
-            run_.spent[stages.PLANT_S] += c3 - c2
-            if est is not None and f is None:
-                assert est is not None
-                u_pred = stage.prediction_input(k, p, s, log.u[k].copy())
-                b = est.predict(u_pred, self.dt)
-                self.prior = b if isinstance(b, Belief) else None
-            elif est is not None:
-                code, f1 = stage.predict(k, p, f, s, log, run_)
-                if code != codes.GO:
-                    return self.failure_of_step(k, code, f1, 0.0)
-            run_.spent[stages.ESTIMATOR_S] += time.perf_counter() - c3
+        stage = self.stages()
+        for k in range(self.n_steps + 1):
+            belief = self.sense(k, stage)
+            if not isinstance(belief, Belief):
+                return belief  # a failure, or None after the last sample
+            failed = self.act(k, belief, stage)
+            if failed is not None:
+                return failed
             if bar is not None:
                 bar.update(1)
+        return None
+
+    def stages(self) -> _Stages:
+        """The stage kernels on this run's backend."""
+        return _Stages(self.backend)
+
+    def sense(self, k: int, stage: _Stages) -> Belief | Failure | None:
+        """The first half of step k: sample, check, and (before the last sample) estimate.
+
+        Returns the belief the input of step k acts on (the filter's after this step's
+        measurement, or the true state without an estimator); a Failure when the step ends
+        the run; None after the last sample (the run reached its duration)."""
+        run_, log, a = self.run, self.log, self.arrays
+        p = self.setup.plant.record  # type: ignore[attr-defined]
+        est, f, stop = self.setup.estimator, self.filt, self.stop
+        t = k * self.dt
+        stage.sample(k, p, log, t)
+        self.count = k + 1
+        code, f1, f2 = stage.check(k, p, log, self.contacts(), run_)
+        if code != codes.GO:
+            return self.failure_of_step(k, code, f1, f2)
+        if stop is not None and stop.signum is not None:
+            return Failure("interrupted", f"stopped by signal {stop.signum}", t)
+        if k == self.n_steps:
+            return None
+        c0 = time.perf_counter()
+        if est is not None and f is None:  # a plugin estimator
+            belief = self._plugin_estimate(k, stage)
+            if isinstance(belief, Failure):
+                return belief
+        elif est is not None:
+            code, f1, f2 = stage.estimate(k, f, self.sensors, log, run_)
+            if code != codes.GO:
+                return self.failure_of_step(k, code, f1, f2)
+            belief = est.belief
+        else:
+            belief = Belief.exact(a.x[k].copy(), velocity=a.vel[k].copy())
+        run_.spent[stages.ESTIMATOR_S] += time.perf_counter() - c0
+        return belief
+
+    def act(
+        self, k: int, belief: Belief, stage: _Stages, u: FloatArray | None = None
+    ) -> Failure | None:
+        """The second half of step k: the input (the controller's from `belief`, or `u`
+        given from outside: harness/gym), held on the plant for one period, then the
+        filter's prediction. A given u is recorded as a plugin's without diagnostics."""
+        run_, log, a = self.run, self.log, self.arrays
+        p = self.setup.plant.record  # type: ignore[attr-defined]
+        est, f, c, s = self.setup.estimator, self.filt, self.ctrl, self.sensors
+        c1 = time.perf_counter()
+        if u is not None:
+            failed = self._record_input(k, k * self.dt, belief, u, _NO_INFO)
+            if failed is not None:
+                return failed
+        elif c is None:
+            failed = self._plugin_control(k, k * self.dt, belief)
+            if failed is not None:
+                return failed
+        else:
+            fb = f if f is not None else records.belief_record(belief, a.vel[k])
+            code, f1, f2 = stage.control(k, c, fb, log, run_)
+            if code != codes.GO:
+                return self.failure_of_step(k, code, f1, f2)
+        c2 = time.perf_counter()
+        run_.spent[stages.CONTROLLER_S] += c2 - c1
+        stage.advance(k, p, log, run_)
+        c3 = time.perf_counter()
+        run_.spent[stages.PLANT_S] += c3 - c2
+        if est is not None and f is None:
+            u_pred = stage.prediction_input(k, p, s, log.u[k].copy())
+            b = est.predict(u_pred, self.dt)
+            self.prior = b if isinstance(b, Belief) else None
+        elif est is not None:
+            code, f1 = stage.predict(k, p, f, s, log, run_)
+            if code != codes.GO:
+                return self.failure_of_step(k, code, f1, 0.0)
+        run_.spent[stages.ESTIMATOR_S] += time.perf_counter() - c3
         return None
 
     prior: Belief | None = None
@@ -424,11 +455,17 @@ class _Loop:
 
     def _plugin_control(self, k: int, t: float, belief: Belief) -> Failure | None:
         """A plugin controller's input at step k, with its diagnostics."""
-        ctrl, a = self.setup.controller, self.arrays
+        ctrl = self.setup.controller
         u = np.asarray(ctrl(t, belief, self.ref), dtype=np.float64)
-        info = ctrl.info
         if self.ctrl_diag is not None and isinstance(ctrl, ControllerPlugin):
             self.ctrl_diag.record(k, ctrl.last_diagnostics)
+        return self._record_input(k, t, belief, u, ctrl.info)
+
+    def _record_input(
+        self, k: int, t: float, belief: Belief, u: FloatArray, info: StepInfo
+    ) -> Failure | None:
+        """Record the input u of step k (not from a built-in's kernel) and its step info."""
+        a = self.arrays
         a.rho_used[k] = info.rho_used
         a.solve_us[k] = info.solve_us
         a.feasible[k] = info.feasible
@@ -448,6 +485,7 @@ class _Loop:
 
 
 _NO_CONTACTS = np.zeros((0, 2), dtype=np.int32)
+_NO_INFO = StepInfo()  # the step info of an input given from outside
 
 
 class _Stages:
@@ -511,9 +549,6 @@ def simulate(
             STEP.compile(*loop.step_args())  # before the progress bar and the loop's clock
         wall0 = time.perf_counter()
         bar = _progress_bar(loop.n_steps, scn.name or "run") if progress else None
-        if setup.estimator is not None and loop.filt is None:
-            b = setup.estimator.belief
-            loop._reset_belief = b if isinstance(b, Belief) else None
         failure = loop.fused_steps(bar) if fused else loop.staged_steps(bar)
     except RUN_FAILURES as exc:
         t = float(loop.arrays.t[loop.count - 1]) if loop.count else 0.0

@@ -239,6 +239,34 @@ def run(
         )
     finally:
         np.seterr(**old_err)
+    return _outcome(scenario, setup, loop, paths, wall0)
+
+
+def outcome_of(
+    scenario: Scenario, setup: Setup, loop: LoopResult, out_dir: Path | None, *, wall0: float
+) -> Outcome:
+    """The Outcome of a loop run elsewhere (an environment's episode: harness/gym), its
+    metrics and, with out_dir, its three files, as `run` makes them; wall0: when it began
+    (time.perf_counter)."""
+    name = scenario.name or "run"
+    paths = None
+    if out_dir is not None:
+        check_out_dir(out_dir)
+        paths = (out_dir / f"{name}.json", out_dir / f"{name}.rrd", out_dir / f"{name}.npz")
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for p in paths:
+            remove_stale_parts(p)
+    return _outcome(scenario, setup, loop, paths, wall0)
+
+
+def _outcome(
+    scenario: Scenario,
+    setup: Setup,
+    loop: LoopResult,
+    paths: tuple[Path, Path, Path] | None,
+    wall0: float,
+) -> Outcome:
+    """The metrics of a finished loop, and its files where paths are given."""
     ctrl = setup.controller
     assessed = assess(
         loop.arrays, u_min=getattr(ctrl, "u_min", None), u_max=getattr(ctrl, "u_max", None)

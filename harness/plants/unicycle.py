@@ -424,6 +424,18 @@ class MujocoUnicyclePlant:
         code, figure = FAILURE.run(self.backend)(self.record, NO_CONTACTS)
         return fc.plant_failure(int(code), float(figure), max_tilt=_MAX_TILT)
 
+    def input_bounds(self) -> tuple[FloatArray, FloatArray]:
+        """(lo, hi) of (v [m/s], omega [rad/s]) each alone (the other zero) at the wheel
+        servos' control range (`ctrlrange`, wheel speed [rad/s]; +-inf where a servo has
+        none): v = r (w_l + w_r) / 2, omega = r (w_r - w_l) / track. Together they share
+        the range: MuJoCo clips each wheel's command to it."""
+        m, act = self._m, self._act
+        lim = np.asarray(m.actuator_ctrllimited)[act].astype(bool)
+        rng = np.asarray(m.actuator_ctrlrange, dtype=np.float64)[act]
+        w = float(np.min(np.where(lim, np.minimum(-rng[:, 0], rng[:, 1]), np.inf)))
+        hi = np.array([self.wheel_radius * w, 2.0 * self.wheel_radius * w / self.track])
+        return -hi, hi
+
     def at_limit(self) -> np.ndarray | None:
         """(v, omega) both flagged when a wheel was at a limit at the end of the last advance
         (each wheel serves both inputs)."""

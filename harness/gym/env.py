@@ -1,0 +1,420 @@
+"""`UnimotoEnv`: one scenario as a Gymnasium environment.
+
+The environment is the scenario's run with the action in the place of the controller's
+output: the true plant, the reference, the perturbations, the sensors with their noise
+and rates, and (unless `estimator=False`) the scenario's estimator in the loop. It drives
+the loop's own stages (harness/loop.py): `reset` is `_Loop.start` and the first half of
+step 0 (`_Loop.sense`: sample, check, estimate); `step(u)` is `_Loop.act(k, belief, u)`
+(record u, advance the plant one control period, the filter's prediction) and then
+`_Loop.sense(k + 1)`. `unimoto.run` with a controller object runs the same two methods
+(`_Loop.staged_steps`), so a policy gives the same trajectory both ways.
+
+Spaces: harness/gym/spaces.py. Reward: harness/gym/reward.py (eq. 7.15), or a callable.
+Endings: `terminated` when the step's status is fell, diverged, infeasible or
+plugin_error; `truncated` at the scenario's duration (the step that takes the last
+sample). info: "status" (ok or the ending's), "message" (the failure's one line, "" while
+ok), "t" (simulated time [s]), "u_ref" (the reference's feedforward input at t, the u* of
+the reward), "clipped" (whether the action was clipped into the bounds) and, from reset,
+"seed". Wall-clock timing is not in info (it would make two equal episodes differ):
+`stage_seconds` holds it.
+
+Seeding: `reset(seed=s)` runs the scenario with `seed: s` (the same noise streams; the
+initial error is the scenario's, so the same too). `reset()` without a seed runs the
+scenario's own seed first, then seeds drawn from the environment's generator.
+
+Actions outside the bounds are clipped (info["clipped"] True) with `on_bounds="clip"`
+(the default), refused with ActionError under `on_bounds="raise"`; an action of the wrong
+shape or not finite is always refused.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+from unimoto.harness.build import Setup, build
+from unimoto.harness.gym.reward import Eq715Reward, Transition, eq715_weights
+from unimoto.harness.gym.spaces import (
+    OBSERVATION_MODES,
+    ObservationMode,
+    action_space,
+    observation_space,
+)
+from unimoto.harness.loop import (
+    RUN_FAILURES,
+    Failure,
+    LoopResult,
+    _Loop,
+    _Stages,
+    failure_of,
+    observability_summary,
+)
+from unimoto.harness.pipeline import records, stages
+from unimoto.harness.plants.cache import PlantCache
+from unimoto.harness.scenario import Scenario, load_named, one_line, validate_overridden
+from unimoto.models.base import FloatArray
+from unimoto.models.belief import Belief
+from unimoto.models.errors import EstimatorError, ScenarioError, UnimotoError
+from unimoto.models.kernel import Backend
+
+# Statuses that end an episode as `terminated` (the MDP's own end, not the time limit).
+TERMINAL = ("fell", "diverged", "infeasible", "plugin_error")
+
+
+class ActionError(UnimotoError, ValueError):
+    """An action the environment refuses (shape, not finite, outside the bounds)."""
+
+
+class ExternalAction:
+    """The controller of an environment's run: its inputs come from `step(action)`."""
+
+    def reset(self, u0: FloatArray) -> None:
+        pass
+
+    def __call__(self, t: float, belief: Belief, ref: object) -> FloatArray:
+        raise RuntimeError("an environment's inputs are its actions")
+
+
+class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
+    """A scenario as an environment (module text).
+
+    scenario: a Scenario, a scenario file's path or a shipped scenario's name;
+    overrides: "dotted.key=value" strings (`--set`); observation: "measured" (default),
+    "estimate" or "state" (spaces.py); estimator: False leaves the scenario's estimator out
+    (its sensors and their noise stay); reward: a callable of a `Transition` (default the
+    eq. 7.15 reward); on_bounds: "clip" or "raise"; backend: "compiled", "interpreted" or
+    "auto" (the stage kernels' backend, models/kernel.py; auto: interpreted, as a staged
+    run's). A subclass's VEHICLE refuses a scenario of another vehicle.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+    VEHICLE: str | None = None
+
+    def __init__(
+        self,
+        scenario: Scenario | str | os.PathLike[str],
+        *,
+        overrides: Sequence[str] = (),
+        observation: str = "measured",
+        estimator: bool = True,
+        reward: Callable[[Transition], float] | None = None,
+        on_bounds: str = "clip",
+        backend: str = "auto",
+    ) -> None:
+        self.scenario = _resolve(scenario, overrides)
+        where = self.scenario.name or "scenario"
+        if self.VEHICLE is not None and self.scenario.vehicle != self.VEHICLE:
+            raise ScenarioError(
+                f"{where}: a {self.scenario.vehicle} scenario, this environment drives the "
+                f"{self.VEHICLE}"
+            )
+        if observation not in OBSERVATION_MODES:
+            raise ScenarioError(
+                f"observation: {observation!r} is not offered (measured, estimate or state)"
+            )
+        if on_bounds not in ("clip", "raise"):
+            raise ScenarioError(f"on_bounds: must be clip or raise, got {on_bounds!r}")
+        if backend not in ("auto", "compiled", "interpreted"):
+            raise ScenarioError(f"backend: must be auto, compiled or interpreted, got {backend!r}")
+        if reward is not None and not callable(reward):
+            raise ScenarioError(f"reward: expected a callable of a Transition, got {reward!r}")
+        self.backend: Backend = "compiled" if backend == "compiled" else "interpreted"
+        self.mode: ObservationMode = observation  # type: ignore[assignment]
+        self.use_estimator = bool(estimator)
+        self.on_bounds = on_bounds
+        self._plants = PlantCache()
+        setup = self._build(self.scenario)
+        model = setup.model
+        k = 0 if setup.sensors is None else len(setup.sensors.state.idx)
+        if self.mode == "measured" and k == 0:
+            raise ScenarioError(
+                f"{where}: observation 'measured' needs sensors (estimator.measure); offered: state"
+            )
+        if self.mode == "estimate" and setup.estimator is None:
+            raise ScenarioError(
+                f"{where}: observation 'estimate' needs an estimator in the loop; "
+                f"offered: {'measured, ' if k else ''}state"
+            )
+        q, r = eq715_weights(self.scenario.controller, self.scenario.vehicle)
+        self.reward_fn: Callable[[Transition], float] = reward or Eq715Reward(q, r)
+        self.model = model
+        self.box = action_space(setup.plant, model.m)
+        self.action_space = self.box  # type: ignore[assignment]
+        self.observation_space = observation_space(self.mode, model.n, k)  # type: ignore[assignment]
+        self._setup = setup
+        self._loop: _Loop | None = None
+        self._stage: _Stages | None = None
+        self._first = True
+        self._k = 0
+        self._belief: Belief | None = None
+        self._ended: Failure | None = None
+        self._done = False
+        self._z = np.zeros(k)
+        self._fresh = np.zeros(k)
+        self._wall0 = 0.0
+
+    # -- building
+
+    def _build(self, scn: Scenario) -> Setup:
+        """The run's parts, as `unimoto.run` builds them for a controller object."""
+        from unimoto.harness.run import _check_start, _substitute
+
+        where = scn.name or "scenario"
+        try:
+            setup = build(scn, self._plants, source=where)
+            _check_start(scn, setup)
+        except (ValueError, EstimatorError) as exc:
+            raise ScenarioError(one_line(f"{where}: {exc}")) from None
+        _substitute(setup, ExternalAction(), None, where=where)
+        if not self.use_estimator:
+            setup.estimator = None
+        return setup
+
+    # -- the Gymnasium API
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[FloatArray, dict[str, Any]]:
+        first, self._first = self._first, False
+        super().reset(seed=seed)
+        if seed is not None:
+            s = int(seed)
+        elif first:
+            s = self.scenario.seed
+        else:
+            s = int(self.np_random.integers(0, 2**31 - 1))
+        scn = self.scenario.model_copy(update={"seed": s})
+        setup = self._build(scn) if self._loop is not None else self._setup
+        self._setup = setup
+        self._loop = loop = _Loop(scn, setup, self.backend, None)
+        self._stage = loop.stages()
+        self._k, self._ended, self._done = 0, None, False
+        self._wall0 = time.perf_counter()
+        try:
+            loop.start()
+            sensed = self._sense(0)
+        except RUN_FAILURES as exc:
+            sensed = failure_of(exc, 0.0)
+        if isinstance(sensed, Failure):
+            self._ended = sensed
+        return self._observation(), {**self._info(False), "seed": s}
+
+    def step(self, action: FloatArray) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
+        loop, stage = self._loop, self._stage
+        if loop is None or stage is None:
+            raise gymnasium.error.ResetNeeded("call reset() before step()")
+        if self._done:
+            raise gymnasium.error.ResetNeeded("the episode has ended: call reset()")
+        u, clipped = self._action(action)
+        k = self._k
+        if self._ended is not None:  # failed at reset: nothing to act on
+            self._done = True
+            return self._observation(), 0.0, True, False, self._info(clipped)
+        assert self._belief is not None
+        reward = 0.0
+        try:
+            failed = loop.act(k, self._belief, stage, u)
+            sensed: Belief | Failure | None = failed
+            if failed is None:
+                self._k = k + 1
+                sensed = self._sense(k + 1)
+        except RUN_FAILURES as exc:
+            sensed = failure_of(exc, loop.count and float(loop.arrays.t[loop.count - 1]))
+        if loop.count == k + 2:  # the state the input led to was sampled
+            reward = float(self.reward_fn(self._transition(k, u)))
+        terminated = isinstance(sensed, Failure)
+        truncated = sensed is None
+        if terminated:
+            self._ended = sensed  # type: ignore[assignment]
+        self._done = terminated or truncated
+        return self._observation(), reward, terminated, truncated, self._info(clipped)
+
+    # -- the parts of a step
+
+    def _sense(self, k: int) -> Belief | Failure | None:
+        """`_Loop.sense` of step k, and the measured channels' observation of it."""
+        loop, stage = self._loop, self._stage
+        assert loop is not None and stage is not None
+        sensed = loop.sense(k, stage)
+        self._fresh[:] = 0.0
+        if isinstance(sensed, Belief):
+            self._belief = sensed
+            if len(self._z):
+                s = loop.sensors
+                z, _ = stage.measure(k, s, loop.log.x[k])
+                due = k % s.every == 0
+                self._z[due] = z
+                self._fresh[due] = 1.0
+        return sensed
+
+    def _action(self, action: FloatArray) -> tuple[FloatArray, bool]:
+        """The action as the input of the step: checked, clipped or refused."""
+        try:
+            u = np.array(action, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise ActionError(f"action: expected {self.model.m} numbers, got {action!r}") from None
+        m = self.model.m
+        if u.shape != (m,) or np.ndim(action) > 1:
+            raise ActionError(f"action: expected shape ({m},), got {np.shape(action)}")
+        if not np.all(np.isfinite(u)):
+            raise ActionError(f"action: not finite: {u.tolist()}")
+        lo, hi = self.box.low, self.box.high
+        outside = (u < lo) | (u > hi)
+        if not outside.any():
+            return u, False
+        if self.on_bounds == "raise":
+            names = self.model.input_names
+            j = int(np.argmax(outside))
+            raise ActionError(
+                f"action: {names[j]} = {u[j]:g} outside [{lo[j]:g}, {hi[j]:g}] (on_bounds: raise)"
+            )
+        return np.clip(u, lo, hi), True
+
+    def _transition(self, k: int, u: FloatArray) -> Transition:
+        loop = self._loop
+        assert loop is not None
+        a = loop.arrays
+        x, x_ref = a.x[k + 1].copy(), a.x_ref[k + 1].copy()
+        return Transition(
+            t=float(a.t[k + 1]),
+            x=x,
+            x_ref=x_ref,
+            e=self.model.error(x, x_ref),
+            u=u,
+            u_ref=a.u_ref[k].copy(),
+            dt=loop.dt,
+        )
+
+    def _observation(self) -> FloatArray:
+        loop = self._loop
+        assert loop is not None
+        i = max(loop.count - 1, 0)
+        a = loop.arrays
+        if self.mode == "measured":
+            return np.concatenate([self._z, self._fresh])
+        if self.mode == "estimate":
+            if self._belief is not None and i == self._k and self._ended is None:
+                b = self._belief if i < loop.n_steps else self._setup.estimator.belief  # type: ignore[union-attr]
+                return np.array(b.x, dtype=np.float64)
+            assert a.x_hat is not None
+            return np.array(a.x_hat[max(i - 1, 0)], dtype=np.float64)
+        x, x_ref = a.x[i], a.x_ref[i]
+        return np.concatenate([x, x_ref, self.model.error(x, x_ref)])
+
+    def _info(self, clipped: bool) -> dict[str, Any]:
+        loop = self._loop
+        assert loop is not None
+        f = self._ended
+        i = max(loop.count - 1, 0)
+        return {
+            "status": "ok" if f is None else f.status,
+            "message": "" if f is None else f.message,
+            "t": float(loop.arrays.t[i]),
+            "u_ref": np.array(loop.arrays.u_ref[i]),
+            "clipped": clipped,
+        }
+
+    # -- what the episode was
+
+    @property
+    def reference(self) -> object:
+        """The episode's reference (`state(t)`, `input(t)`, `flat(t)`: models/base.py)."""
+        assert self._loop is not None, "call reset() first"
+        return self._loop.ref
+
+    @property
+    def stage_seconds(self) -> dict[str, float]:
+        """Wall time of the episode's stages so far [s]."""
+        assert self._loop is not None, "call reset() first"
+        spent = self._loop.run.spent
+        return {
+            "plant_s": float(spent[stages.PLANT_S]),
+            "estimator_s": float(spent[stages.ESTIMATOR_S]),
+            "observability_s": float(spent[stages.OBSERVABILITY_S]),
+            "controller_s": float(spent[stages.CONTROLLER_S]),
+        }
+
+    def episode(self) -> LoopResult:
+        """The episode so far as a loop's result (the arrays trimmed to the samples taken)."""
+        loop = self._loop
+        assert loop is not None, "call reset() first"
+        setup = self._setup
+        obs = None
+        if setup.estimator is not None:
+            obs = observability_summary(setup.model.state_names, loop.run.obs_counts)
+        import copy
+
+        kept = loop.arrays  # finish() fills in the last sample: on a copy, the episode goes on
+        loop.arrays = copy.deepcopy(kept)
+        try:
+            arrays = loop.finish()
+        finally:
+            loop.arrays = kept
+        return LoopResult(
+            arrays=arrays,
+            failure=self._ended,
+            observability=obs,
+            singular_events=records.singular_events(setup.controller, arrays),
+            loop_wall_s=time.perf_counter() - self._wall0,
+            stage_s=self.stage_seconds,
+            backend=loop.backend,
+            fused=False,
+        )
+
+    def write(self, out_dir: str | os.PathLike[str] | None = None) -> Any:
+        """The episode as a run (harness/run.py's writer): an Outcome with its metrics;
+        with out_dir, NAME+gym.json, .npz and .rrd written there as `unimoto run` writes."""
+        from unimoto.harness.run import outcome_of
+
+        loop = self._loop
+        assert loop is not None, "call reset() first"
+        scn = loop.scn.model_copy(update={"name": f"{loop.scn.name or 'run'}+gym"})
+        return outcome_of(
+            scn,
+            self._setup,
+            self.episode(),
+            None if out_dir is None else Path(out_dir),
+            wall0=self._wall0,
+        )
+
+
+class UnicycleEnv(UnimotoEnv):
+    """unimoto/Unicycle-v0: a unicycle scenario (default unicycle_hinf_hinfkf)."""
+
+    VEHICLE = "unicycle"
+
+    def __init__(self, scenario: Scenario | str | os.PathLike[str] = "unicycle_hinf_hinfkf",
+                 **options: Any) -> None:  # fmt: skip
+        super().__init__(scenario, **options)
+
+
+class MotorcycleEnv(UnimotoEnv):
+    """unimoto/Motorcycle-v0: a motorcycle scenario (default motorcycle_lane_change)."""
+
+    VEHICLE = "motorcycle"
+
+    def __init__(self, scenario: Scenario | str | os.PathLike[str] = "motorcycle_lane_change",
+                 **options: Any) -> None:  # fmt: skip
+        super().__init__(scenario, **options)
+
+
+def _resolve(scenario: object, overrides: Sequence[str]) -> Scenario:
+    """The typed scenario of a Scenario, a file or a shipped name, with overrides."""
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    if not isinstance(overrides, list | tuple) or not all(isinstance(o, str) for o in overrides):
+        raise ScenarioError(f"overrides: expected a list of 'key=value' strings, got {overrides!r}")
+    if isinstance(scenario, Scenario):
+        tree = scenario.model_dump(mode="python")
+        return validate_overridden(tree, list(overrides), source=scenario.name or "scenario")
+    if isinstance(scenario, str | os.PathLike):
+        return load_named(os.fspath(scenario), list(overrides))
+    raise ScenarioError(
+        f"scenario: expected a Scenario, a scenario file's path or a shipped name, got {scenario!r}"
+    )
