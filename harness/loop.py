@@ -327,14 +327,8 @@ class _Loop:
     def fused_steps(self, bar: Any) -> Failure | None:
         """Every step one call of `control_step`."""
         step = STEP.run(self.backend)
-        p, s, f, c, log, run = (
-            self.setup.plant.record,
-            self.sensors,
-            self.filt,
-            self.ctrl,
-            self.log,
-            self.run,
-        )  # type: ignore[attr-defined]
+        p = self.setup.plant.record  # type: ignore[attr-defined]
+        s, f, c, log, run = self.sensors, self.filt, self.ctrl, self.log, self.run
         stop, n = self.stop, self.n_steps
         for k in range(n + 1):
             stop_now = stop is not None and stop.signum is not None

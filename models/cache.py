@@ -31,7 +31,7 @@ class PackageLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocato
         self._py_file = py_file
         self._lineno = py_func.__code__.co_firstlineno
         rel = Path(py_file).resolve().parent.relative_to(_ROOT)
-        self._cache_path = os.path.join(config.CACHE_DIR, *rel.parts)
+        self._cache_path = os.path.join(str(getattr(config, "CACHE_DIR", "")), *rel.parts)
 
     def get_cache_path(self) -> str:
         return self._cache_path
@@ -47,7 +47,7 @@ class PackageLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocato
 
     @classmethod
     def from_function(cls, py_func: Any, py_file: str) -> PackageLocator | None:
-        if not config.CACHE_DIR:
+        if not getattr(config, "CACHE_DIR", ""):
             return None
         try:
             Path(py_file).resolve().relative_to(_ROOT)

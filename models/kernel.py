@@ -269,7 +269,7 @@ def generic(name: str, nargs: int) -> Any:
         rec = a[0]
         if not isinstance(rec, nbtypes.BaseNamedTuple):
             return None
-        fn = impls.get(rec.instance_class)
+        fn = impls.get(getattr(rec, "instance_class", None))  # type: ignore[arg-type]
         if fn is None:
             return None
         local: dict[str, Any] = {"fn": fn}
