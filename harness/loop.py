@@ -291,8 +291,9 @@ class _Loop:
         return (k, True, self.contacts(), p, self.sensors, self.filt, self.ctrl, self.log, self.run)
 
     def fused_steps(self, bar: Any) -> Failure | None:
-        """Every step one call of `control_step`."""
-        step = STEP.run(self.backend)
+        """Every step one call of `control_step` (compiled: its overload's entry point, the
+        arguments' types being the same at every step)."""
+        step = STEP.caller(self.backend, *self.step_args())
         p, s, f, c, log, run = self.setup.plant.record, self.sensors, self.filt, self.ctrl, self.log, self.run  # type: ignore[attr-defined]
         stop, n = self.stop, self.n_steps
         for k in range(n + 1):

@@ -126,13 +126,35 @@ class Entry:
         return self._jit
 
     def run(self, backend: Backend) -> Callable[..., Any]:
-        """The function that runs this entry on `backend`."""
+        """The function that runs this entry on `backend` (compiled: numba's dispatcher,
+        which types its arguments at every call; the first call of a process shows what it
+        compiles)."""
         if backend == "interpreted":
             return self.fn
         jit = self._dispatcher()
         if not self._ready:
             return self._first_call
         return jit  # type: ignore[no-any-return]
+
+    def _first_call(self, *args: Any) -> Any:
+        """The first compiled call of this process: load or compile the entry for these
+        arguments (with a progress line), then call it."""
+        self.compile(*args)
+        return self._jit(*args)
+
+    def caller(self, backend: Backend, *args: Any) -> Callable[..., Any]:
+        """The function that runs this entry on `backend` for calls whose arguments have the
+        numba types of `args` (the loop's: the same records every step).
+
+        Compiled, it is the compiled overload's own entry point (the same machine code the
+        dispatcher calls), loaded or compiled here: it skips the dispatcher's typing of
+        every argument at every call, which for a step's records (NamedTuples of arrays)
+        costs more than the rest of the call. Arguments of other types must not be passed
+        to it: it does not check them."""
+        if backend == "interpreted":
+            return self.fn
+        self.compile(*args)
+        return self._jit.overloads[self.signature(*args)].entry_point  # type: ignore[no-any-return]
 
     def signature(self, *args: Any) -> tuple[Any, ...]:
         """The numba types of a call with these arguments."""
