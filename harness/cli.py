@@ -117,6 +117,8 @@ def cmd_suite(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         out_dir=_out_dir(args),
         progress=not _quiet(),
+        verbose=args.verbose,
+        backend=args.backend,
     )
 
 
@@ -133,6 +135,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         overrides=args.set,
         seeds=args.seeds,
         jobs=args.jobs,
+        pool=args.pool,
         backend=args.backend,
         address=args.address,
         out_dir=_out_dir(args),
@@ -142,16 +145,29 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     from unimoto.harness import shipped
+    from unimoto.harness.batch.grid import cells_of, describe
+    from unimoto.harness.batch.sweep_file import read_sweep_file
     from unimoto.harness.scenario import load
 
     names = shipped.scenario_names()
-    width = max(len(n) for n in names) + 2
+    sweeps = shipped.sweep_names()
+    width = max(len(n) for n in names + sweeps) + 2
+    print("scenarios (unimoto run NAME):")
     for name in names:
         scn = load(shipped.scenario_path(name))  # type: ignore[arg-type]
         est = scn.estimator.kind if scn.estimator.kind != "none" else "true state"
         print(
-            f"{name.ljust(width)}{scn.vehicle} on {scn.plant.kind}, {scn.reference.path}, "
+            f"  {name.ljust(width)}{scn.vehicle} on {scn.plant.kind}, {scn.reference.path}, "
             f"{scn.controller.kind} on {est}, {scn.duration:g} s"
+        )
+    print("sweeps (unimoto sweep NAME; --grid KEY=V1,V2,... adds or replaces an axis):")
+    for name in sweeps:
+        sw = read_sweep_file(shipped.sweep_path(name))  # type: ignore[arg-type]
+        seeds = sw.seeds or 1
+        runs = len(cells_of(sw.axes)) * seeds
+        print(
+            f"  {name.ljust(width)}{describe(sw.axes) or 'no grid'}; "
+            f"{seeds} seed{'s' * (seeds != 1)}: {runs} runs"
         )
     return 0
 
@@ -163,48 +179,22 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
-def _read_arrays(npz: Path) -> Any:
-    """The RunArrays of a run's RUN.npz; ScenarioError (one line) for any other file."""
-    import zipfile
-
-    from unimoto.harness.output.arrays import load_arrays
-
-    if npz.suffix != ".npz":
-        raise ScenarioError(f"{npz}: not an arrays file (expected RUN.npz)")
-    if not npz.is_file():
-        raise ScenarioError(f"{npz}: arrays file not found (written by `unimoto run`)")
-    try:
-        arrays = load_arrays(npz)
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ScenarioError(f"{npz}: not a run's arrays file ({why})") from None
-    if len(arrays.t) == 0 or arrays.x.shape != (len(arrays.t), len(arrays.state_names)):
-        raise ScenarioError(f"{npz}: not a run's arrays file (no samples, or a wrong shape)")
-    return arrays
-
-
 def cmd_plot(args: argparse.Namespace) -> int:
+    from unimoto.harness.output.atomic import check_out_dir
     from unimoto.harness.output.describe import read_metrics
     from unimoto.harness.output.plot import plot_run
+    from unimoto.harness.output.run_files import read_arrays, read_run
 
     path = Path(args.path)
     if path.suffix == ".json":
         meta = read_metrics(path)
-        arrays_field = meta.get("arrays")
-        if arrays_field is not None and not str(arrays_field).endswith(".npz"):
-            raise ScenarioError(f"{path}: arrays: {arrays_field!r} is not an .npz file")
-        npz = Path(arrays_field or path.with_suffix(".npz"))
-        if not npz.is_absolute() and not npz.exists():
-            npz = path.with_suffix(".npz")
+        _, arrays = read_run(path, meta)  # whole, and this run's (run_files.py)
         title = f"{meta['scenario']} ({meta['status']})"
     elif path.suffix == ".npz":
-        npz, title = path, path.stem
+        arrays, title = read_arrays(path), path.stem
     else:
         raise ScenarioError(f"{path}: expected a RUN.json (or its RUN.npz)")
-    arrays = _read_arrays(npz)
     out_dir = Path(args.out) if args.out else path.parent
-    from unimoto.harness.output.atomic import check_out_dir
-
     check_out_dir(out_dir)
     files = plot_run(arrays, out_dir=out_dir, stem=path.stem, title=title)
     for f in files:
@@ -226,10 +216,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from unimoto.harness.output.compare import DEFAULT_METRICS, compare
+    from unimoto.harness.output.compare import DEFAULT_METRICS, compare, figure_path
 
     paths = [Path(p) for p in args.runs]
-    png = None if args.no_png else Path(args.png or paths[0].parent / "compare.png")
+    png = None if args.no_png else figure_path(args.png, paths[0].parent)
     labels = args.labels.split(",") if args.labels else None
     metrics = args.metrics.split(",") if args.metrics else DEFAULT_METRICS
     print(compare(paths, png=png, labels=labels, metrics=metrics, markdown=args.markdown))
@@ -275,31 +265,49 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--update", action="store_true", help="rewrite the baseline from these runs")
     s.add_argument("--jobs", type=_jobs, default=1, help="parallel worker processes (default 1)")
     s.add_argument("--out", default="runs/suite", help="output directory (default runs/suite/)")
+    _backend_option(s)
+    s.add_argument(
+        "--verbose",
+        "-v",
+        action="store_true",
+        help="print every figure of every run (default: a summary and what moved)",
+    )
     s.set_defaults(func=cmd_suite)
 
     w = sub.add_parser("sweep", help="grid x seeds of one scenario")
-    w.add_argument("scenario", help="a scenario YAML file, or a shipped scenario's or sweep's name")
+    w.add_argument(
+        "scenario",
+        help="a sweep or scenario YAML file, or a shipped sweep's or scenario's name "
+        "(`unimoto list`)",
+    )
     w.add_argument(
         "--grid",
         action="append",
         default=[],
         metavar="KEY=V1,V2,...",
-        help="a dotted key and the values it takes; several grids make a cartesian product",
+        help="a dotted key and the values it takes, added to the file's `grid:` (or replacing "
+        "its axis of that key); the axes make a cartesian product",
     )
     w.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=_SET_HELP)
-    w.add_argument("--seeds", type=int, default=1, help="seeds per cell: seed, seed+1, ...")
+    w.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        help="seeds per cell: seed, seed+1, ... (default: the file's `seeds:`, else 1)",
+    )
     w.add_argument("--jobs", type=_jobs, default=1, help="parallel worker processes (default 1)")
     w.add_argument(
-        "--backend",
+        "--pool",
         choices=["local", "ray"],
         default="local",
         help="local process pool, or Ray tasks (the ray extra)",
     )
+    _backend_option(w)
     w.add_argument("--address", default=None, help="Ray cluster address (default: local Ray)")
     w.add_argument("--out", default="runs/sweep", help="output directory (default runs/sweep/)")
     w.set_defaults(func=cmd_sweep)
 
-    ls = sub.add_parser("list", help="the shipped scenarios, one line each")
+    ls = sub.add_parser("list", help="the shipped scenarios and sweeps, one line each")
     ls.set_defaults(func=cmd_list)
 
     i = sub.add_parser("inspect", help="describe a RUN.rrd or RUN.json")
@@ -319,7 +327,11 @@ def make_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("compare", help="several runs side by side: one table, one PNG")
     c.add_argument("runs", nargs="+", metavar="RUN.json", help="metrics files of the runs")
-    c.add_argument("--png", default=None, help="the figure (default: compare.png beside the first)")
+    c.add_argument(
+        "--png",
+        default=None,
+        help="the figure's file, or a folder for DIR/compare.png (default: beside the first run)",
+    )
     c.add_argument("--no-png", action="store_true", help="print the table only")
     c.add_argument("--labels", default=None, help="comma-separated labels, one per run")
     c.add_argument(

@@ -29,7 +29,7 @@ import numpy as np
 from unimoto.harness.build import Setup
 from unimoto.harness.output.arrays import RunArrays
 from unimoto.harness.pipeline import codes, records, stages
-from unimoto.harness.pipeline.log import Log, log_of
+from unimoto.harness.pipeline.log import log_of
 from unimoto.harness.pipeline.step import STEP
 from unimoto.harness.plugins import ControllerPlugin, DiagnosticSeries, EstimatorPlugin, PluginError
 from unimoto.harness.references.table import TabulatedReference
@@ -220,14 +220,14 @@ class _Loop:
         x0 = x_ref0.copy()
         for name, off in scn.initial_error.items():
             x0[model.index(name)] += off
-        setup.plant.backend = self.backend  # type: ignore[attr-defined]
+        for part in (setup.plant, setup.controller, setup.estimator):
+            if part is not None and hasattr(part, "backend") and records.is_built_in(part):
+                part.backend = self.backend  # type: ignore[union-attr]
         setup.plant.reset(x0, u0)
         setup.controller.reset(u0)
-        belief = None
         if setup.estimator is not None:
             P0 = np.eye(model.n) * scn.estimator.initial_std**2
-            b = setup.estimator.reset(x_ref0, P0)
-            belief = b if isinstance(b, Belief) else None
+            setup.estimator.reset(x_ref0, P0)
         self.run.u_prev[:] = u0
         self.filt = records.filter_record(setup.estimator)
         self.ctrl = records.controller_record(setup.controller, model)
@@ -279,7 +279,8 @@ class _Loop:
         if code == codes.INPUT_NOT_FINITE:
             return Failure("diverged", "controller returned a non-finite input", t)
         if code == codes.CONTROLLER:
-            return failure_of(records.controller_error(self.setup.controller, f1, f2), t)
+            exc = records.controller_error(self.setup.controller, t, self._belief(k), self.ref)
+            return failure_of(exc, t)
         if code == codes.FILTER:
             idx = self.sensors.idx
             return failure_of(records.filter_error(self.setup.estimator, f1, idx), t)
@@ -290,11 +291,25 @@ class _Loop:
         p = self.setup.plant.record  # type: ignore[attr-defined]
         return (k, True, self.contacts(), p, self.sensors, self.filt, self.ctrl, self.log, self.run)
 
+    def _belief(self, k: int) -> Belief:
+        """The belief the controller acted on at step k."""
+        a = self.arrays
+        if a.x_hat is not None and self.setup.estimator is not None:
+            return self.setup.estimator.belief
+        return Belief.exact(a.x[k].copy(), velocity=a.vel[k].copy())
+
     def fused_steps(self, bar: Any) -> Failure | None:
         """Every step one call of `control_step` (compiled: its overload's entry point, the
         arguments' types being the same at every step)."""
         step = STEP.caller(self.backend, *self.step_args())
-        p, s, f, c, log, run = self.setup.plant.record, self.sensors, self.filt, self.ctrl, self.log, self.run  # type: ignore[attr-defined]
+        p, s, f, c, log, run = (
+            self.setup.plant.record,
+            self.sensors,
+            self.filt,
+            self.ctrl,
+            self.log,
+            self.run,
+        )  # type: ignore[attr-defined]
         stop, n = self.stop, self.n_steps
         for k in range(n + 1):
             stop_now = stop is not None and stop.signum is not None
@@ -315,9 +330,10 @@ class _Loop:
         """Every step stage by stage, a plugin's Python between the stage kernels."""
         run_ = self.run
         stage = _Stages(self.backend)
-        p, s, f, c, log = self.setup.plant.record, self.sensors, self.filt, self.ctrl, self.log  # type: ignore[attr-defined]
+        p = self.setup.plant.record  # type: ignore[attr-defined]
+        s, f, c, log = self.sensors, self.filt, self.ctrl, self.log
         stop, n, setup = self.stop, self.n_steps, self.setup
-        est, ctrl = setup.estimator, setup.controller
+        est = setup.estimator
         a = self.arrays
         for k in range(n + 1):
             t = k * self.dt
@@ -397,7 +413,9 @@ class _Loop:
         if belief.velocity is not None:
             a.vel_hat[k] = belief.velocity
         if not np.all(np.isfinite(belief.x)):
-            return Failure("diverged", f"the {self.scn.estimator.kind} estimate is not finite", k * self.dt)
+            return Failure(
+                "diverged", f"the {self.scn.estimator.kind} estimate is not finite", k * self.dt
+            )
         c0 = time.perf_counter()
         stage.observe(np.ascontiguousarray(belief.x, dtype=np.float64), self.run)
         self.run.spent[stages.OBSERVABILITY_S] += time.perf_counter() - c0
@@ -533,5 +551,3 @@ def _progress_bar(total: int, desc: str) -> Any:
 
     tqdm.monitor_interval = 0  # no monitor thread: worker processes are forked
     return tqdm(total=total, unit="step", desc=desc, leave=False)
-
-

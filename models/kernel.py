@@ -136,12 +136,6 @@ class Entry:
             return self._first_call
         return jit  # type: ignore[no-any-return]
 
-    def _first_call(self, *args: Any) -> Any:
-        """The first compiled call of this process: load or compile the entry for these
-        arguments (with a progress line), then call it."""
-        self.compile(*args)
-        return self._jit(*args)
-
     def caller(self, backend: Backend, *args: Any) -> Callable[..., Any]:
         """The function that runs this entry on `backend` for calls whose arguments have the
         numba types of `args` (the loop's: the same records every step).
@@ -190,6 +184,13 @@ class Entry:
                 with _Progress(self.name):
                     jit.compile(sig)
         self._ready = True
+
+    def _first_call(self, *args: Any) -> Any:
+        """The compiled entry's first call: load or compile it (with a progress line), then
+        call it; later calls through this wrapper go straight to the compiled code."""
+        if not self._ready:
+            self.compile(*args)
+        return self._jit(*args)
 
     @property
     def compiled_signatures(self) -> int:
