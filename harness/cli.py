@@ -212,7 +212,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if out.is_dir():
             raise ScenarioError(f"--out {out}: is a folder (give the path of the JSON file)")
         check_out_dir(out.parent)
-    return bench_main(out=out, quick=args.quick, riccati_only=args.riccati)
+    from unimoto.harness.bench.report import PARTS
+
+    parts = tuple(PARTS) if args.only is None else tuple(p for p in args.only.split(",") if p)
+    bad = [p for p in parts if p not in PARTS]
+    if bad:
+        raise ScenarioError(
+            f"--only {args.only}: unknown part {bad[0]!r} (one of {', '.join(PARTS)})"
+        )
+    return bench_main(out=out, quick=args.quick, riccati_only=args.riccati, parts=parts)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -323,6 +331,13 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default=None, help="write the figures to this JSON file")
     b.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
     b.add_argument("--riccati", action="store_true", help="only the Riccati solver table")
+    b.add_argument(
+        "--only",
+        default=None,
+        metavar="PART,...",
+        help="only these parts: riccati, cold (the cold start, fresh cache folders), warm, "
+        "vehicles, dispatch, sweep, memory (default: all)",
+    )
     b.set_defaults(func=cmd_bench)
 
     c = sub.add_parser("compare", help="several runs side by side: one table, one PNG")

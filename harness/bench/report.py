@@ -251,70 +251,92 @@ def bench_riccati_compiled(*, repeats: int = 300, seed: int = 0) -> dict[str, di
     return {pb.name: _bench_compiled_problem(pb, repeats) for pb in problems}
 
 
-# Each figure's target (the issue's "done" line); the JSON and the table carry them.
+# Each figure's target (issue 19's "done" table; the sweep's from before it); the JSON and
+# the table carry them.
 TARGETS: dict[str, tuple[str, float]] = {
-    "riccati_n3_ratio": (">=", 10.0),
-    "riccati_n7_ratio": (">=", 10.0),
-    "motorcycle.loop_over_replay": ("<=", 2.5),
-    "motorcycle.run_over_replay": ("<=", 3.5),
-    "unicycle.loop_over_replay": ("<=", 2.5),
-    "unicycle.run_over_replay": ("<=", 3.5),
-    "sweep_compiled_over_reference": (">=", 2.5),
+    "riccati_n3_ratio": (">=", 15.0),
+    "riccati_n7_ratio": (">=", 15.0),
+    "motorcycle.loop_over_replay": ("<=", 2.2),
+    "motorcycle.run_over_replay": ("<=", 2.8),
+    "unicycle.loop_over_replay": ("<=", 1.3),
+    "unicycle.run_over_replay": ("<=", 1.8),
+    "sweep_compiled_over_interpreted": (">=", 2.5),
     "sweep_jobs2_over_jobs1": (">=", 1.8),
     "peak_rss_mb": ("<=", 400.0),
-    "warm_start_s": ("<=", 1.0),
+    "cold_start.unicycle.auto.wall_s": ("<=", 20.0),
+    "cold_start.motorcycle.auto.wall_s": ("<=", 40.0),
+    "warm_start_s": ("<=", 0.5),
 }
 
+# The parts of the bench (`unimoto bench --only PART,...`), in the order they run. The cold
+# start runs before the others: its background compiles are killed when it ends, and the
+# warm start reads the cache it filled.
+PARTS = ("riccati", "cold", "warm", "vehicles", "dispatch", "sweep", "memory")
 
-def _value(figures: dict[str, Any], key: str) -> float:
+
+def _value(figures: dict[str, Any], key: str) -> float | None:
     node: Any = figures
     for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
         node = node[part]
     return float(node)
 
 
-def _meets(value: float, rule: tuple[str, float]) -> bool:
+def _meets(value: float | None, rule: tuple[str, float]) -> bool | None:
+    if value is None:
+        return None
     op, bound = rule
     return value >= bound if op == ">=" else value <= bound
 
 
-def run_all(*, quick: bool = False) -> dict[str, Any]:
-    """Every figure of `unimoto bench`, measured side by side in this run."""
+def run_all(*, quick: bool = False, parts: tuple[str, ...] = PARTS) -> dict[str, Any]:
+    """The figures of `unimoto bench` (the parts asked for), measured side by side in this run."""
     import platform
     import tempfile
     from pathlib import Path
 
-    from unimoto.harness.bench.loop import (
-        bench_memory,
-        bench_sweep,
-        bench_vehicle,
-        bench_warm_start,
-    )
+    from unimoto.harness.bench import loop as bl
 
     repeats = 60 if quick else 300
-    ric = bench_riccati_compiled(repeats=repeats)
-    figures: dict[str, Any] = {
-        "riccati_compiled": ric,
-        "riccati_python": bench_riccati(repeats=repeats),
-    }
-    uni, moto = ric["unicycle n=3"], ric[next(k for k in ric if k.endswith("n=7"))]
-    figures["riccati_n3_ratio"] = uni["ratio"]
-    figures["riccati_n7_ratio"] = moto["ratio"]
-    figures.update(bench_warm_start())
+    figures: dict[str, Any] = {"parts": list(parts)}
+    load = {"start": list(os.getloadavg())}
+    if "riccati" in parts:
+        ric = bench_riccati_compiled(repeats=repeats)
+        figures["riccati_compiled"] = ric
+        figures["riccati_python"] = bench_riccati(repeats=repeats)
+        uni, moto = ric["unicycle n=3"], ric[next(k for k in ric if k.endswith("n=7"))]
+        figures["riccati_n3_ratio"] = uni["ratio"]
+        figures["riccati_n7_ratio"] = moto["ratio"]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
-        figures["motorcycle"] = bench_vehicle("motorcycle", out)
-        figures["unicycle"] = bench_vehicle("unicycle", out)
-        figures.update(bench_sweep(out, cells=4 if quick else 16))
-        figures.update(bench_memory(out))
+        warm_cache = None
+        if "cold" in parts:
+            cold = bl.bench_cold_start(out)
+            figures["cold_start"] = cold
+            warm_cache = Path(cold["motorcycle"]["cache"])
+            load["after_cold"] = list(os.getloadavg())
+        if "warm" in parts:
+            figures.update(bl.bench_warm_start(warm_cache))
+        if "vehicles" in parts:
+            figures["motorcycle"] = bl.bench_vehicle("motorcycle", out)
+            figures["unicycle"] = bl.bench_vehicle("unicycle", out)
+        if "dispatch" in parts:
+            figures["dispatch"] = {v: bl.bench_dispatch(v) for v in ("motorcycle", "unicycle")}
+        if "sweep" in parts:
+            figures.update(bl.bench_sweep(out, cells=4 if quick else 16))
+        if "memory" in parts:
+            figures.update(bl.bench_memory(out))
     from unimoto.harness.output.provenance import environment
 
     env = environment()
+    load["end"] = list(os.getloadavg())
     figures["machine"] = {
         "cpu": _cpu_model() or platform.processor() or platform.machine(),
         "cores": os.cpu_count(),
         "python": platform.python_version(),
-        "load_average": list(os.getloadavg()),
+        "load_average": load["end"],
+        "load_average_during": load,
         # numpy's SIMD (AVX-512 or not: its tan, arctan2, arcsin) and OpenBLAS's kernel
         "numpy_simd": env.get("numpy_simd"),
         "blas_kernel": env.get("blas_kernel"),
@@ -337,9 +359,9 @@ def _cpu_model() -> str | None:
 
 
 def format_all(f: dict[str, Any]) -> str:
-    """The benchmark table: each figure, its target, and whether it meets it."""
+    """The benchmark table: each figure measured, its target, and whether it meets it."""
     rows: list[tuple[str, str, str | None]] = []
-    for name, r in f["riccati_compiled"].items():
+    for name, r in f.get("riccati_compiled", {}).items():
         rkey = "riccati_n3_ratio" if name.startswith("unicycle") else "riccati_n7_ratio"
         rows.append(
             (
@@ -350,10 +372,14 @@ def format_all(f: dict[str, Any]) -> str:
             )
         )
     for vehicle in ("motorcycle", "unicycle"):
+        if vehicle not in f:
+            continue
         v = f[vehicle]
+        same = "same" if v["same_rmse_both_backends"] and v["same_x_both_backends"] else "DIFFERENT"
         rows += [
             (
-                f"{v['scenario']}: loop {v['loop_s']:.2f} s / replay {v['replay_s']:.3f} s",
+                f"{v['scenario']} ({v['pipeline']}): loop {v['loop_s']:.2f} s / replay "
+                f"{v['replay_s']:.3f} s",
                 f"{v['loop_over_replay']:.2f}x",
                 f"{vehicle}.loop_over_replay",
             ),
@@ -368,51 +394,123 @@ def format_all(f: dict[str, Any]) -> str:
                 None,
             ),
             (
-                f"  reference path: loop {v['loop_reference_s']:.2f} s, run "
-                f"{v['run_reference_s']:.2f} s, over replay",
-                f"{v['loop_reference_over_replay']:.1f}x {v['run_reference_over_replay']:.1f}x",
+                f"  interpreted: loop {v['loop_interpreted_s']:.2f} s, run "
+                f"{v['run_interpreted_s']:.2f} s, over replay ({same} figures)",
+                f"{v['loop_interpreted_over_replay']:.1f}x {v['run_interpreted_over_replay']:.1f}x",
                 None,
             ),
         ]
-    rows += [
-        (
-            f"sweep {f['sweep_cells']} cells jobs 2: reference {f['sweep_reference_j2_s']:.1f} s "
-            f"/ compiled {f['sweep_compiled_j2_s']:.1f} s",
-            f"{f['sweep_compiled_over_reference']:.2f}x",
-            "sweep_compiled_over_reference",
-        ),
-        (
-            f"  compiled jobs 1 {f['sweep_compiled_j1_s']:.1f} s / jobs 2",
-            f"{f['sweep_jobs2_over_jobs1']:.2f}x",
-            "sweep_jobs2_over_jobs1",
-        ),
-        (
-            f"  a sweep process: once {f['sweep_once_s']:.2f} s + {f['sweep_cell_s']:.2f} s a "
-            "cell; jobs 2 / jobs 1 at most",
-            f"{f['sweep_jobs2_bound']:.2f}x",
-            None,
-        ),
-        ("peak RSS of a 60 s motorcycle run", f"{f['peak_rss_mb']:.0f} MB", "peak_rss_mb"),
-        ("start-up of the kernels, warm cache", f"{f['warm_start_s']:.2f} s", "warm_start_s"),
-    ]
-    w = max(len(r[0]) for r in rows) + 2
-    lines = [f"{'figure'.ljust(w)}{'measured':>13}  target"]
-    for label, value, key in rows:
-        if key is None:
-            lines.append(f"{label.ljust(w)}{value:>13}")
-            continue
-        op, bound = TARGETS[key]
-        ok = "meets" if f["meets"][key] else "MISSES"
-        lines.append(f"{label.ljust(w)}{value:>13}  {op} {bound:g}  {ok}")
+    for vehicle, d in f.get("dispatch", {}).items():
+        rows.append(
+            (
+                f"{vehicle} step call: dispatcher {d['dispatcher_us']:.1f} us / entry point "
+                f"{d['entry_point_us']:.1f} us (loop saves {d['loop_saved_s']:.2f} s)",
+                f"{d['dispatcher_over_entry_point']:.2f}x",
+                None,
+            )
+        )
+    for vehicle, c in f.get("cold_start", {}).items():
+        a, comp = c["auto"], c["compiled"]
+        rows += [
+            (
+                f"cold start {VEHICLE_NAMES[vehicle]} (auto, ran {a['backend']})",
+                f"{a['wall_s']:.1f} s",
+                f"cold_start.{vehicle}.auto.wall_s",
+            ),
+            (f"  {_where(a)}", "", None),
+            (
+                f"  cold --backend compiled ({comp['compile_s']:.1f} s compiling)",
+                f"{comp['wall_s']:.1f} s",
+                None,
+            ),
+            (f"  {_where(comp)}", "", None),
+            (
+                f"  then warm: --backend compiled {c['compiled_warm']['wall_s']:.1f} s, auto "
+                f"{c['auto_warm']['wall_s']:.1f} s (ran {c['auto_warm']['backend']})",
+                "",
+                None,
+            ),
+        ]
+    if "sweep_cells" in f:
+        rows += [
+            (
+                f"sweep {f['sweep_cells']} cells jobs 2: interpreted "
+                f"{f['sweep_interpreted_j2_s']:.1f} s / compiled {f['sweep_compiled_j2_s']:.1f} s",
+                f"{f['sweep_compiled_over_interpreted']:.2f}x",
+                "sweep_compiled_over_interpreted",
+            ),
+            (
+                f"  compiled jobs 1 {f['sweep_compiled_j1_s']:.1f} s / jobs 2",
+                f"{f['sweep_jobs2_over_jobs1']:.2f}x",
+                "sweep_jobs2_over_jobs1",
+            ),
+            (
+                f"  a sweep process: once {f['sweep_once_s']:.2f} s + {f['sweep_cell_s']:.2f} s a "
+                "cell; jobs 2 / jobs 1 at most",
+                f"{f['sweep_jobs2_bound']:.2f}x",
+                None,
+            ),
+        ]
+    elif "sweep" in f.get("parts", ()):
+        rows.append(("sweep: not measured (`unimoto sweep` has no kernel --backend)", "-", None))
+    if "peak_rss_mb" in f:
+        rows.append(
+            ("peak RSS of a 60 s motorcycle run", f"{f['peak_rss_mb']:.0f} MB", "peak_rss_mb")
+        )
+    if "warm_start_s" in f:
+        rows.append(
+            (
+                f"warm start: imports {f['warm_imports_s']:.2f} s + STEP.load "
+                f"{f['warm_step_load_s']:.3f} s",
+                f"{f['warm_start_s']:.2f} s",
+                "warm_start_s",
+            )
+        )
+    lines: list[str] = []
+    if rows:
+        w = max(len(r[0]) for r in rows) + 2
+        lines.append(f"{'figure'.ljust(w)}{'measured':>13}  target")
+        for label, value, key in rows:
+            if key is None:
+                lines.append(f"{label.ljust(w)}{value:>13}".rstrip())
+                continue
+            op, bound = TARGETS[key]
+            ok = "meets" if f["meets"][key] else "MISSES"
+            lines.append(f"{label.ljust(w)}{value:>13}  {op} {bound:g}  {ok}")
     m = f["machine"]
-    load = ", ".join(f"{x:.1f}" for x in m["load_average"])
-    lines.append(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, load {load}")
+    during = m.get("load_average_during", {})
+    loads = "; ".join(f"{k} " + ", ".join(f"{x:.1f}" for x in v) for k, v in during.items())
+    lines.append(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}")
+    lines.append(f"  load (1, 5, 15 min): {loads}")
     lines.append(f"  numpy SIMD {m.get('numpy_simd')}; OpenBLAS kernel {m.get('blas_kernel')}")
-    lines += ["", "Python Riccati path (context):", format_riccati(f["riccati_python"])]
+    if "riccati_python" in f:
+        lines += ["", "Python Riccati path (context):", format_riccati(f["riccati_python"])]
     return "\n".join(lines)
 
 
-def main(*, out: Path | None = None, quick: bool = False, riccati_only: bool = False) -> int:
+VEHICLE_NAMES = {"motorcycle": "motorcycle_lane_change", "unicycle": "unicycle_circle"}
+
+
+def _where(r: dict[str, Any]) -> str:
+    """Where a first result's time went (bench_cold_start)."""
+    parts = [
+        f"start+imports+exit {r['startup_imports_exit_s']:.1f}",
+        f"build {r['build_s']:.1f}",
+        f"compile {r['compile_s']:.1f}",
+        f"loop {r['loop_s']:.1f}",
+        f"outputs {r['outputs_s']:.1f}",
+    ]
+    what = ", ".join(f"{k} {v:.1f}" for k, v in r["compiled"].items())
+    return "s: " + ", ".join(parts) + (f" (compiled: {what})" if what else "")
+
+
+def main(
+    *,
+    out: Path | None = None,
+    quick: bool = False,
+    riccati_only: bool = False,
+    parts: tuple[str, ...] = PARTS,
+) -> int:
     """`unimoto bench`: print the table; with `out`, also write the figures as JSON."""
     import json
 
@@ -420,7 +518,7 @@ def main(*, out: Path | None = None, quick: bool = False, riccati_only: bool = F
         figures: dict[str, Any] = {"riccati": bench_riccati(repeats=60 if quick else 300)}
         print(format_riccati(figures["riccati"]))
     else:
-        figures = run_all(quick=quick)
+        figures = run_all(quick=quick, parts=parts)
         print(format_all(figures))
     if out is not None:
         from unimoto.harness.output.atomic import write_text_atomic
