@@ -325,8 +325,9 @@ class _Loop:
         return Belief.exact(a.x[k].copy(), velocity=a.vel[k].copy())
 
     def fused_steps(self, bar: Any) -> Failure | None:
-        """Every step one call of `control_step`."""
-        step = STEP.run(self.backend)
+        """Every step one call of `control_step` (compiled: its overload's entry point, the
+        arguments' types being the same at every step)."""
+        step = STEP.caller(self.backend, *self.step_args())
         p = self.setup.plant.record  # type: ignore[attr-defined]
         s, f, c, log, run = self.sensors, self.filt, self.ctrl, self.log, self.run
         stop, n = self.stop, self.n_steps
