@@ -16,7 +16,6 @@ import pytest
 import unimoto
 from unimoto.harness.build import build
 from unimoto.harness.loop import simulate
-from unimoto.harness.output.arrays import RunArrays
 from unimoto.harness.scenario import load_named
 
 ARRAYS = ("t", "x", "x_ref", "u", "u_ref", "vel", "rho_used", "feasible", "singular", "x_hat",
@@ -24,9 +23,13 @@ ARRAYS = ("t", "x", "x_ref", "u", "u_ref", "vel", "rho_used", "feasible", "singu
           "at_limit", "body_pos", "body_quat")  # fmt: skip
 
 
-def assert_same_arrays(a: RunArrays, b: RunArrays) -> None:
+def assert_same_arrays(a: Any, b: Any, *, shared_only: bool = False) -> None:
+    """Every array equal; shared_only: those both runs keep (a plugin controller's run keeps
+    no Riccati rows: the harness cannot see its Q)."""
     for name in ARRAYS:
         x, y = getattr(a, name), getattr(b, name)
+        if shared_only and (x is None or y is None):
+            continue
         assert (x is None) == (y is None), name
         if x is not None:
             np.testing.assert_array_equal(x, y, err_msg=name)
@@ -80,7 +83,7 @@ def test_a_plugin_between_the_stages_gives_the_fused_run(backend: str) -> None:
     inner = build(scn).controller
     staged = unimoto.run(scn, controller=_Wrapped(inner), backend=backend)
     assert staged.metrics["pipeline"] == "staged"
-    assert_same_arrays(fused.arrays, staged.arrays)
+    assert_same_arrays(fused.arrays, staged.arrays, shared_only=True)
     assert figures(fused.metrics)["rmse"] == figures(staged.metrics)["rmse"]
 
 
