@@ -1,9 +1,10 @@
 """The benchmark table; `unimoto bench` (or `python -m unimoto.harness.bench.report`) prints it.
 
 `bench_riccati_compiled` times the compiled Riccati solve (the `SOLVE` entry of
-controllers/riccati.py on S of eq. 7.102, checks included) against a bare
-scipy.linalg.solve_continuous_are call on the same problem: scipy's own time, none of the
-project's checks added to it.
+controllers/riccati.py, checks included, called through its entry point as the loop's
+compiled step runs it) against a bare scipy.linalg.solve_continuous_are call on the same
+problem, each on its inputs made beforehand: the solvers' own times, none of the project's
+checks added to scipy's.
 
 `bench_riccati` times the Riccati solve of the H-infinity controller (eq. 7.102)
 at seeded operating points, the way the controller calls it: scipy's CARE (the
@@ -193,48 +194,63 @@ def format_riccati(results: dict[str, dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
-def _bare_scipy(pb: _Problem, p: _Point) -> object:
-    """A bare scipy.linalg.solve_continuous_are call on eq. 7.102 (B_aug = [B I],
-    R = diag(r/2 I, -rho^2 I)): scipy's time alone, no checks."""
+def _scipy_args(pb: _Problem, p: _Point) -> tuple[FloatArray, ...]:
+    """The arguments of scipy.linalg.solve_continuous_are for eq. 7.102 at p: (A, B_aug =
+    [B I], Q, R = diag(r/2 I, -rho^2 I))."""
     n, m = p.B.shape
     Baug = np.hstack([p.B, np.eye(n)])
     R = np.diag(np.r_[np.full(m, 0.5 * pb.r), np.full(n, -pb.rho * pb.rho)])
-    return scipy.linalg.solve_continuous_are(p.A, Baug, pb.Q, R)
+    return p.A, Baug, pb.Q, R
 
 
-def _compiled_solve(pb: _Problem, p: _Point) -> tuple[int, FloatArray]:
-    """(code, P) of eq. 7.102 at p by the compiled `SOLVE` entry (fast method, no warm
-    start), S built first."""
+def _solve_args(pb: _Problem, p: _Point) -> tuple[Any, ...]:
+    """The arguments of the `SOLVE` entry for eq. 7.102 at p (fast method, no warm start):
+    (A, S, Q, P0, have_P0, method, tol)."""
     from unimoto.controllers import riccati
 
     S = riccati.riccati_s(p.B, r=pb.r, rho=pb.rho)
-    none = np.zeros_like(S)
-    out = riccati.SOLVE.run("compiled")(p.A, S, pb.Q, none, False, riccati.FAST, riccati.TOL)
-    return int(out[0]), out[1]
+    return (p.A, S, pb.Q, np.zeros_like(S), False, riccati.FAST, riccati.TOL)
 
 
 def _bench_compiled_problem(pb: _Problem, repeats: int) -> dict[str, float]:
+    """The compiled solve against a bare scipy call, each on its inputs made beforehand (in
+    the loop, S is made inside the compiled step): the solvers' own times. The compiled
+    solve is called through its entry point (`Entry.caller`), as the loop's step runs it
+    without a dispatch. `compiled_s_from_python_us`: with S made from Python at each call
+    and the call through the dispatcher (what this figure measured before)."""
+    from unimoto.controllers import riccati
+
     pts, K = pb.points, len(pb.points)
-    _compiled_solve(pb, pts[0])  # compile or load
+    sargs = [_scipy_args(pb, p) for p in pts]
+    cargs = [_solve_args(pb, p) for p in pts]
+    solve = riccati.SOLVE.caller("compiled", *cargs[0])  # compile or load
     diffs = []
-    for p in pts:
-        status, P = _compiled_solve(pb, p)
-        ref = np.asarray(_bare_scipy(pb, p))
+    for sa, ca in zip(sargs, cargs, strict=True):
+        status, P = solve(*ca)[:2]
+        ref = np.asarray(scipy.linalg.solve_continuous_are(*sa))
         diffs.append(float(np.linalg.norm(P - ref) / np.linalg.norm(ref)) if status == 0 else 1.0)
 
     def scipy_call(k: int) -> object:
-        return _bare_scipy(pb, pts[k % K])
+        return scipy.linalg.solve_continuous_are(*sargs[k % K])
 
     def compiled_call(k: int) -> object:
-        return _compiled_solve(pb, pts[k % K])
+        return solve(*cargs[k % K])
+
+    dispatched = riccati.SOLVE.run("compiled")
+
+    def from_python_call(k: int) -> object:
+        return dispatched(*_solve_args(pb, pts[k % K]))
 
     scipy_us = _median_us(scipy_call, repeats)
     fast_us = _median_us(compiled_call, repeats)
+    from_python_us = _median_us(from_python_call, repeats)
     return {
         "n": float(pts[0].A.shape[0]),
         "scipy_bare_us": scipy_us,
         "compiled_us": fast_us,
         "ratio": scipy_us / fast_us,
+        "compiled_s_from_python_us": from_python_us,
+        "ratio_s_from_python": scipy_us / from_python_us,
         "max_rel_diff": max(diffs),
     }
 
@@ -366,7 +382,8 @@ def format_all(f: dict[str, Any]) -> str:
         rows.append(
             (
                 f"Riccati {name}: compiled {r['compiled_us']:.1f} us vs bare scipy "
-                f"{r['scipy_bare_us']:.0f} us",
+                f"{r['scipy_bare_us']:.0f} us (S from Python, dispatched: "
+                f"{r['compiled_s_from_python_us']:.1f} us, {r['ratio_s_from_python']:.1f}x)",
                 f"{r['ratio']:.1f}x",
                 rkey,
             )
@@ -468,7 +485,7 @@ def format_all(f: dict[str, Any]) -> str:
         )
     lines: list[str] = []
     if rows:
-        w = max(len(r[0]) for r in rows) + 2
+        w = max(len(r[0]) for r in rows if r[1]) + 2
         lines.append(f"{'figure'.ljust(w)}{'measured':>13}  target")
         for label, value, key in rows:
             if key is None:
