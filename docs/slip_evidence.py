@@ -3,7 +3,7 @@ mismatch on the MuJoCo robot? A scratch experiment, not part of the package.
 
 Run (about 40 s on one core, pure-Python path):
 
-    UNIMOTO_COMPILED=0 python docs/slip_evidence.py
+    python docs/slip_evidence.py
 
 It prints
 1. the identified slip of the shipped MJCF (harness/plants/unicycle_slip.py);
