@@ -247,5 +247,6 @@ def test_generated_input_is_a_valid_run_or_one_line_exit_2() -> None:
 
     one()
     assert sum(seen.values()) >= EXAMPLES
-    # Not a degenerate sample: some documents ran, most were refused.
-    assert seen["ran"] >= 10 and seen["refused"] >= EXAMPLES // 2, seen
+    # Not a degenerate sample: some documents ran, most were refused (the per-kind schema
+    # and its bounds refuse more of them: 8 of 300 ran at the default seed).
+    assert seen["ran"] >= 5 and seen["refused"] >= EXAMPLES // 2, seen

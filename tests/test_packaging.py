@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import sysconfig
 import sys
 import venv
 import zipfile
@@ -62,8 +63,17 @@ def test_wheel_runs_a_shipped_scenario_from_a_folder_that_shadows_generic_names(
     wheel: Path, tmp_path: Path
 ) -> None:
     env_dir = tmp_path / "venv"
-    venv.create(env_dir, system_site_packages=True, with_pip=False)
+    venv.create(env_dir, with_pip=False)
     py = env_dir / "bin" / "python"
+    # The dependencies from the environment running the tests (a venv or the system's):
+    # a .pth file puts its site-packages behind the new venv's own, where the wheel goes
+    # (system_site_packages would reach the base interpreter, not a venv's packages).
+    inner = subprocess.run(
+        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        capture_output=True, text=True, check=True,
+    ).stdout.strip()  # fmt: skip
+    outer = sysconfig.get_paths()["purelib"]
+    (Path(inner) / "zz_outer_site.pth").write_text(outer + "\n")
     res = subprocess.run(
         [sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps",
          str(wheel)],

@@ -96,7 +96,8 @@ def filter_(ctx):
 '''
 
 # Figures that differ between two runs whatever they do: time, the plugin's own record.
-UNCOMPARED = {"wall_time_s", "timing", "plugins", "provenance"}
+# settings: the resolved scenario, which names the two plugins (their params differ).
+UNCOMPARED = {"wall_time_s", "timing", "plugins", "provenance", "settings"}
 
 
 @pytest.fixture

@@ -80,7 +80,7 @@ def test_inline_model_matches_models_motorcycle() -> None:
     for _ in range(20):
         x = rng.normal(size=7) * [5, 5, 1, 0.3, 0.5, 1, 0.3] + [0, 0, 0, 0, 0, 5, 0]
         u = rng.normal(size=2)
-        np.testing.assert_allclose(mm.f(x, u, P), f_inline(x, u), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(mm.f(x, u, P.vector()), f_inline(x, u), rtol=1e-12, atol=1e-12)
 
 
 def test_quasi_static_lean_is_not_a_trajectory_but_balances_statically() -> None:
@@ -225,7 +225,7 @@ def test_reference_with_model_terms_is_a_trajectory_of_that_model(
     h = 1e-5
     X, U = ref.states(t), ref.inputs(t)
     dX = (ref.states(t + h) - ref.states(t - h)) / (2 * h)
-    F = np.array([mm.f(x, u, params) for x, u in zip(X, U, strict=True)])
+    F = np.array([mm.f(x, u, params.vector()) for x, u in zip(X, U, strict=True)])
     err, scale = np.max(np.abs(dX - F), axis=0), np.max(np.abs(F), axis=0)
     assert np.all(err <= 1e-4 * np.maximum(scale, 1e-2)), (err, scale)
     assert err[4] < 1e-9  # the roll equation residual [rad/s^2]

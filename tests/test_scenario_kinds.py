@@ -11,8 +11,16 @@ import pytest
 import yaml
 
 from unimoto.harness import shipped
+from unimoto.harness.batch.sweep_file import read_sweep_file
 from unimoto.harness.cli import main
-from unimoto.harness.scenario import KINDS, kind_keys, load, load_named, read_raw
+from unimoto.harness.scenario import (
+    KINDS,
+    apply_overrides,
+    kind_keys,
+    load,
+    load_named,
+    validate,
+)
 from unimoto.models.errors import ScenarioError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -105,8 +113,9 @@ def _equal(given: Any, loaded: Any) -> bool:
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_shipped_scenario_loads_with_the_values_its_file_gives(path: Path) -> None:
-    raw = read_raw(path)
-    scn = load(path)
+    sweep = read_sweep_file(path)  # a sweep file's scenario, without its grid and seeds
+    raw = sweep.raw
+    scn = validate(raw, source=str(path))
     dumped = scn.model_dump(mode="python")
     assert _equal(yaml.safe_load(yaml.safe_dump(raw)), dumped), path
     # Only the keys of its kinds: a shipped file never held a key that did nothing.
@@ -121,7 +130,8 @@ def test_a_kind_switched_by_set_drops_the_file_s_keys_of_the_old_kind() -> None:
     # H-infinity keys give way to flatness (examples/side_by_side.sh does this).
     sweep = shipped.sweep_path("motorcycle_payload")
     assert sweep is not None
-    assert load(sweep, ["estimator.kind=none"]).estimator.kind == "none"
+    raw = apply_overrides(read_sweep_file(sweep).raw, ["estimator.kind=none"])
+    assert validate(raw, source=str(sweep)).estimator.kind == "none"
     flat = load_named("unicycle_circle", ["controller.kind=flatness"])
     assert flat.controller.kind == "flatness" and flat.controller.rate_hz == 100.0
     lqr = load_named("unicycle_circle", ["controller.kind=lqr"])

@@ -142,7 +142,7 @@ def is_built_in(part: object) -> bool:
 def all_built_in(setup: Setup) -> bool:
     """Whether every stage of the setup is built in (the step is one kernel call)."""
     model = setup.model
-    if not hasattr(setup.plant, "record"):
+    if not hasattr(setup.plant, "record") or model.code < 0:
         return False
     f = filter_record(setup.estimator)
     return f is not None and controller_record(setup.controller, model) is not None

@@ -15,14 +15,14 @@ from unimoto.harness.output.arrays import GeomVisual
 from unimoto.harness.plants import failures as fc
 from unimoto.harness.plants.base import ROLL_LIMIT_RAD, PlantFailure, plant_kernels
 from unimoto.models import vehicles
-from unimoto.models.base import MOTORCYCLE, FloatArray, Model
+from unimoto.models.base import MOTORCYCLE, FloatArray, Model, rk4_step
 from unimoto.models.kernel import Backend, entry, kernel
 
 
 class ModelRecord(NamedTuple):
     """The model plant's state: the model's code and parameters (models/vehicles.py), the
-    physics step h [s], the roll limit [rad] (the motorcycle's), the state x (n,) and the
-    input u (m,) held now, both in place."""
+    physics step h [s], the roll limit [rad] (the motorcycle's), the state x (n,), the
+    input u (m,) held now and the simulated time t (1,) [s], in place."""
 
     code: int
     prm: FloatArray
@@ -30,6 +30,7 @@ class ModelRecord(NamedTuple):
     roll_limit: float
     x: FloatArray
     u: FloatArray
+    t: FloatArray
 
 
 @kernel
@@ -50,6 +51,7 @@ def model_advance(p: ModelRecord, u: FloatArray, duration: float) -> None:
     for _ in range(steps):
         x = vehicles.rk4_step(p.code, p.prm, x, p.u, h)
     p.x[:] = x
+    p.t[0] += duration
 
 
 @kernel
@@ -93,7 +95,11 @@ plant_kernels(
 
 
 class ModelPlant:
-    """The paper's model as the plant (what the seed's own simulations did)."""
+    """The paper's model as the plant (what the seed's own simulations did).
+
+    A built-in model (Model.code >= 0) steps by the kernels above; a model without kernels
+    (a test's linear system) by `models.base.rk4_step` of its Python f, from Python only
+    (the loop runs built-in models)."""
 
     def __init__(self, model: Model, *, timestep: float) -> None:
         self.model = model
@@ -108,26 +114,36 @@ class ModelPlant:
             roll_limit=ROLL_LIMIT_RAD,
             x=np.zeros(model.n),
             u=np.zeros(model.m),
+            t=np.zeros(1),
         )
-        self._t = 0.0
 
     @property
     def time(self) -> float:
-        return self._t
+        return float(self.record.t[0])
 
     def reset(self, x0: FloatArray, u0: FloatArray) -> None:
         self.record.x[:] = np.asarray(x0, dtype=np.float64)
         self.record.u[:] = np.asarray(u0, dtype=np.float64)
-        self._t = 0.0
+        self.record.t[0] = 0.0
 
     def advance(self, u: FloatArray, duration: float) -> None:
-        ADVANCE.run(self.backend)(self.record, np.asarray(u, dtype=np.float64), float(duration))
-        self._t += duration
+        uu = np.asarray(u, dtype=np.float64)
+        if self.model.code >= 0:
+            ADVANCE.run(self.backend)(self.record, uu, float(duration))
+            return
+        rec = self.record
+        rec.u[:] = uu
+        steps = max(1, round(duration / rec.h))
+        for _ in range(steps):
+            rec.x[:] = rk4_step(self.model.f, rec.x, rec.u, duration / steps)
+        rec.t[0] += duration
 
     def state(self) -> FloatArray:
         return self.record.x.copy()
 
     def planar_velocity(self) -> FloatArray:
+        if self.model.code < 0:
+            return np.asarray(self.model.f(self.record.x, self.record.u)[:2], dtype=np.float64)
         x, vel = np.empty(self.model.n), np.empty(2)
         STATE.run(self.backend)(self.record, x, vel)
         return vel
@@ -136,6 +152,8 @@ class ModelPlant:
         return self.record.u.copy()
 
     def failure(self) -> PlantFailure | None:
+        if self.model.code < 0:
+            return None if np.all(np.isfinite(self.record.x)) else fc.plant_failure(fc.STATE_NOT_FINITE, 0.0)
         code, figure = FAILURE.run(self.backend)(self.record, np.zeros((0, 2), dtype=np.int32))
         return fc.plant_failure(int(code), float(figure))
 
