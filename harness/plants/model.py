@@ -153,7 +153,8 @@ class ModelPlant:
 
     def failure(self) -> PlantFailure | None:
         if self.model.code < 0:
-            return None if np.all(np.isfinite(self.record.x)) else fc.plant_failure(fc.STATE_NOT_FINITE, 0.0)
+            finite = np.all(np.isfinite(self.record.x))
+            return None if finite else fc.plant_failure(fc.STATE_NOT_FINITE, 0.0)
         code, figure = FAILURE.run(self.backend)(self.record, np.zeros((0, 2), dtype=np.int32))
         return fc.plant_failure(int(code), float(figure))
 
