@@ -57,7 +57,6 @@ from unimoto.models.kernel import Backend, Entry, kernel
 from unimoto.models.linalg import (
     CHAR_N,
     CHAR_T,
-    CHAR_V,
     alive,
     balance,
     char,
@@ -69,6 +68,7 @@ from unimoto.models.linalg import (
     gesv,
     int32,
     positive_definite,
+    real_schur,
     schur,
 )
 
@@ -214,25 +214,9 @@ def lyapunov_kernel(M: FloatArray, C: FloatArray) -> FloatArray:
         info, x = gesv(K, np.ascontiguousarray(C).reshape(n * n, 1))
         X = x.reshape(n, n)
     else:
-        a = fortran(M)
-        wr = np.empty(n)
-        wi = np.empty(n)
-        vs = np.empty((n, n))
-        lwork = max(3 * n, 1)
-        work = np.empty(lwork)
-        bwork = np.empty(n, dtype=np.int32)
-        sdim = int32(0)
-        inf = int32(0)
+        info, a, vs, _wr, _wi = real_schur(M)
         nn = int32(n)
-        jobvs, sort, lw = char(CHAR_V), char(CHAR_N), int32(lwork)
-        lapack.dgees(
-            jobvs.ctypes.data, sort.ctypes.data, 0, nn.ctypes.data, a.ctypes.data,
-            nn.ctypes.data, sdim.ctypes.data, wr.ctypes.data, wi.ctypes.data, vs.ctypes.data,
-            nn.ctypes.data, work.ctypes.data, lw.ctypes.data, bwork.ctypes.data,
-            inf.ctypes.data,
-        )  # fmt: skip
-        alive((jobvs, sort, lw, nn, sdim, inf), (a, wr, wi, vs, work), bwork)
-        info = inf[0]
+        inf = int32(0)
         X = np.empty((n, n))
         if info == 0:
             U = vs.T  # the column-major U, as scipy's dgees returns it

@@ -56,14 +56,12 @@ def fro(X: FloatArray) -> float:
 
 
 @kernel
-def schur(H: FloatArray) -> tuple[int, FloatArray, FloatArray, FloatArray, FloatArray, int]:
-    """dgees (no sorting) of H (k x k), then dtrsen with the eigenvalues Re < 0 first.
-
-    Returns (info, T, Z, wr, wi, sdim): T and Z as C arrays of the mathematical matrices, wr
-    and wi the eigenvalues in the reordered order; info != 0 when either routine failed.
-    """
-    k = H.shape[0]
-    a = fortran(H)
+def real_schur(M: FloatArray) -> tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """dgees of M (k x k), Schur vectors on, no sorting: (info, a, vs, wr, wi), with a and
+    vs LAPACK's column-major buffers of T and Z (C arrays holding T' and Z') and wr, wi the
+    eigenvalues' real and imaginary parts."""
+    k = M.shape[0]
+    a = fortran(M)
     wr = np.empty(k)
     wi = np.empty(k)
     vs = np.empty((k, k))
@@ -81,8 +79,22 @@ def schur(H: FloatArray) -> tuple[int, FloatArray, FloatArray, FloatArray, Float
         info.ctypes.data,
     )  # fmt: skip
     alive((jobvs, sort, lw, kk, sdim, info), (a, wr, wi, vs, work), bwork)
-    if info[0] != 0:
-        return info[0], a.T.copy(), vs.T.copy(), wr, wi, 0
+    return info[0], a, vs, wr, wi
+
+
+@kernel
+def schur(H: FloatArray) -> tuple[int, FloatArray, FloatArray, FloatArray, FloatArray, int]:
+    """dgees (no sorting) of H (k x k), then dtrsen with the eigenvalues Re < 0 first.
+
+    Returns (info, T, Z, wr, wi, sdim): T and Z as C arrays of the mathematical matrices, wr
+    and wi the eigenvalues in the reordered order; info != 0 when either routine failed.
+    """
+    k = H.shape[0]
+    status, a, vs, wr, wi = real_schur(H)
+    if status != 0:
+        return status, a.T.copy(), vs.T.copy(), wr, wi, 0
+    info = int32(0)
+    kk = int32(k)
     select = np.empty(k, dtype=np.int32)
     for i in range(k):
         select[i] = 1 if wr[i] < 0.0 else 0
