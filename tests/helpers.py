@@ -1,4 +1,5 @@
-"""What several test files need: the command line as a user runs it, and Rerun's verifier."""
+"""What several test files need: the command line as a user runs it, Rerun's verifier, and
+seeded random motorcycle operating points."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,3 +35,10 @@ def rrd_verify(path: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [exe, "rrd", "verify", str(path)], capture_output=True, text=True, env=env, timeout=120
     )
+
+
+def moto_point(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A motorcycle state (7,) and input (2,) at seeded random: speed 0.5-8 m/s."""
+    x = rng.normal(size=7) * np.array([5, 5, 2, 0.3, 0.5, 1, 0.2])
+    x[5] = rng.uniform(0.5, 8.0)
+    return x, rng.normal(size=2)

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from tests.helpers import moto_point
 from unimoto.controllers import riccati
 from unimoto.controllers.flatness import FlatnessController
 from unimoto.controllers.hinf import HinfController, LqrController
@@ -27,24 +28,6 @@ from unimoto.models.base import Model
 from unimoto.models.belief import Belief
 from unimoto.models.errors import RiccatiInfeasible
 from unimoto.models.kernel import Entry, entry
-
-TOL = 1e-12
-MOTO_PARAMS = (
-    motorcycle.MotorcycleParams(),
-    motorcycle.MotorcycleParams(kappa=0.08),
-    motorcycle.MotorcycleParams(kappa=0.08, lean_steer=True),
-)
-
-
-def rel(a: np.ndarray, b: np.ndarray) -> float:
-    a, b = np.asarray(a), np.asarray(b)
-    return float(np.max(np.abs(a - b)) / max(float(np.max(np.abs(b))), 1e-300))
-
-
-def moto_point(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    x = rng.normal(size=7) * np.array([5, 5, 2, 0.3, 0.5, 1, 0.2])
-    x[5] = rng.uniform(0.5, 8.0)
-    return x, rng.normal(size=2)
 
 
 class _Ref:

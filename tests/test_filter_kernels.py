@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from tests.filterpy_oracle import FilterpyEKF
+from tests.helpers import moto_point
 from unimoto.estimators import hinf_kf
 from unimoto.estimators import observability as obs
 from unimoto.estimators.ekf import EKF
@@ -20,40 +21,11 @@ from unimoto.models import motorcycle, unicycle, vehicles
 from unimoto.models.errors import EstimatorError
 
 TOL = 1e-12
-MOTO_PARAMS = (
-    motorcycle.MotorcycleParams(),
-    motorcycle.MotorcycleParams(kappa=0.08),
-    motorcycle.MotorcycleParams(kappa=0.08, lean_steer=True),
-)
 
 
 def rel(a: np.ndarray, b: np.ndarray) -> float:
     a, b = np.asarray(a), np.asarray(b)
     return float(np.max(np.abs(a - b)) / max(float(np.max(np.abs(b))), 1e-300))
-
-
-def moto_point(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    x = rng.normal(size=7) * np.array([5, 5, 2, 0.3, 0.5, 1, 0.2])
-    x[5] = rng.uniform(0.5, 8.0)
-    return x, rng.normal(size=2)
-
-
-class _Ref:
-    """A reference with fixed values (what TabulatedReference returns)."""
-
-    state_names = ("x", "y", "theta")
-
-    def __init__(self, x: np.ndarray, u: np.ndarray) -> None:
-        self.x, self.u = x, u
-
-    def state(self, t: float) -> np.ndarray:
-        return self.x.copy()
-
-    def input(self, t: float) -> np.ndarray:
-        return self.u.copy()
-
-    def flat(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.x[:2].copy(), self.u.copy(), 0.1 * self.u
 
 
 def _filter_case(vehicle: str) -> tuple[object, np.ndarray, np.ndarray]:
