@@ -43,7 +43,11 @@ def episode_return(env: gymnasium.Env, log_gains: np.ndarray, seed: int = 0) -> 
             return total
 
 
-def main(iterations: int = 5, population: int = 8, elite: int = 3) -> np.ndarray:
+def main(
+    iterations: int = 5, population: int = 8, elite: int = 3
+) -> tuple[float, float, dict[str, float]]:
+    """The search (module text): (the starting gains' return, the tuned gains' return,
+    the tuned gains)."""
     env = gymnasium.make(
         "unimoto/Unicycle-v0",
         scenario="unicycle_circle",
@@ -53,15 +57,19 @@ def main(iterations: int = 5, population: int = 8, elite: int = 3) -> np.ndarray
     )
     rng = np.random.default_rng(0)
     mean, std = np.log([0.2, 0.2, 0.2]), np.full(3, 1.0)  # weak start: slow convergence
-    print(f"start  return {episode_return(env, mean):9.4f}  gains {np.exp(mean).round(3)}")
+    start = episode_return(env, mean)
+    print(f"start  return {start:9.4f}  gains {np.exp(mean).round(3)}")
+    tuned = start
     for it in range(iterations):
         cand = mean + std * rng.standard_normal((population, 3))
         scores = np.array([episode_return(env, c) for c in cand])
         best = cand[np.argsort(scores)[-elite:]]
         mean, std = best.mean(axis=0), best.std(axis=0) + 0.05
-        print(f"iter {it}  return {episode_return(env, mean):9.4f}  gains {np.exp(mean).round(3)}")
-    print("tuned", dict(zip(NAMES, np.exp(mean).round(4).tolist(), strict=True)))
-    return mean
+        tuned = episode_return(env, mean)
+        print(f"iter {it}  return {tuned:9.4f}  gains {np.exp(mean).round(3)}")
+    gains = dict(zip(NAMES, np.exp(mean).round(4).tolist(), strict=True))
+    print(f"tuned {gains}: return {start:.4f} -> {tuned:.4f} ({tuned / start:.2f} of the cost)")
+    return start, tuned, gains
 
 
 if __name__ == "__main__":

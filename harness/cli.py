@@ -399,7 +399,7 @@ def make_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="PART,...",
         help="only these parts: riccati, cold (the cold start, fresh cache folders), warm, "
-        "vehicles, dispatch, sweep, memory (default: all)",
+        "vehicles, dispatch, gym (the Gymnasium step overhead), sweep, memory (default: all)",
     )
     b.set_defaults(func=cmd_bench)
 

@@ -40,7 +40,14 @@ BACKEND_CHOICES: tuple[BackendChoice, ...] = ("auto", "compiled", "interpreted")
 F = TypeVar("F", bound=Callable[..., Any])
 
 # The folders that hold kernels (relative to the folder that holds models/, ...).
-SOURCE_FOLDERS = ("models", "controllers", "estimators", "harness/plants", "harness/pipeline")
+SOURCE_FOLDERS = (
+    "models",
+    "controllers",
+    "estimators",
+    "harness/plants",
+    "harness/pipeline",
+    "harness/gym",
+)
 
 
 def user_cache_dir() -> Path:

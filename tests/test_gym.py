@@ -167,6 +167,36 @@ def test_measured_observation_holds_slow_channels() -> None:
     assert z[10] != z[0]
 
 
+def test_measured_observation_follows_latency_and_dropout() -> None:
+    """unicycle_latency (GPS 5 control periods late, 10 % dropped): no channel delivers
+    before step 5; afterwards each fresh reading is the one the filter was given at that
+    step (the run's z_meas), and a dropped or late one is held."""
+    sets = [
+        "duration=1.0",
+        "disturbance.perturbations=[{kind: sensor_latency, delay: 0.05},"
+        " {kind: dropout, probability: 0.1}]",
+    ]
+    env = gymnasium.make(UNI, scenario="unicycle_latency", overrides=sets, **FAST)
+    obs, _ = env.reset(seed=2)
+    rows = [obs]
+    while True:
+        obs, _, term, trunc, _ = env.step(env.unwrapped.reference.input(0.0))
+        if term or trunc:
+            break
+        rows.append(obs)  # the last sample delivers nothing: not compared
+    obs_rows = np.array(rows)
+    z, fresh = obs_rows[:, :2], obs_rows[:, 2:]
+    assert np.all(fresh[:5] == 0.0) and np.all(z[:5] == 0.0)
+    a = env.unwrapped.episode().arrays
+    measured = a.z_meas[: len(rows), :2]
+    assert fresh[5:].sum() >= 0.8 * 2 * (len(rows) - 5)  # most delivered, some dropped
+    assert 0 < (fresh[5:] == 0.0).sum()
+    np.testing.assert_array_equal(z[fresh == 1.0], measured[fresh == 1.0])
+    for k in range(1, len(rows)):
+        held = fresh[k] == 0.0
+        np.testing.assert_array_equal(z[k, held], z[k - 1, held])
+
+
 def test_reward_is_minus_the_eq715_cost_of_the_step() -> None:
     env = gymnasium.make(
         UNI, scenario="unicycle_circle", overrides=["duration=0.5"], observation="state", **FAST
@@ -261,3 +291,42 @@ def test_vector_envs_give_the_returns_of_each_alone(kind: str) -> None:
         env.reset(seed=seed)
         alone = sum(env.step(u[i])[1] for _ in range(30))
         assert total[i] == alone
+
+
+def test_tuning_example_improves_the_return(monkeypatch: pytest.MonkeyPatch) -> None:
+    """examples/tune_kanayama.py as shipped (CI-sized): the cross-entropy search lowers the
+    eq. 7.15 cost of the starting gains by at least 40 % (measured when it was written: 46 %
+    of the cost remains)."""
+    import sys
+
+    from tests.helpers import ROOT
+
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))
+    sys.modules.pop("tune_kanayama", None)
+    import tune_kanayama  # type: ignore[import-not-found]
+
+    start, tuned, gains = tune_kanayama.main()
+    assert start < tuned < 0.0
+    assert tuned / start <= 0.6
+    assert set(gains) == {"k_x", "k_y", "k_theta"}
+
+
+def test_compiled_environment_gives_the_interpreted_episode() -> None:
+    """The two pipeline calls of a step compiled (harness/gym/kernels.py; about 40 s of
+    compile on a cold cache) give the interpreted episode to 1e-9: the unicycle circle
+    under a deterministic policy, every recorded array and every reward."""
+    runs = []
+    for backend in ("interpreted", "compiled"):
+        env = gymnasium.make(
+            UNI,
+            scenario="unicycle_circle",
+            overrides=["duration=1.0"],
+            observation="state",
+            backend=backend,
+        )
+        total, steps, info = episode(env, Feedforward())
+        runs.append((total, steps, env.unwrapped.episode().arrays))
+    (t_i, n_i, a_i), (t_c, n_c, a_c) = runs
+    assert n_i == n_c == 100 and t_c == pytest.approx(t_i, rel=1e-9)
+    for name in ("t", "x", "x_ref", "u", "vel"):
+        np.testing.assert_allclose(getattr(a_c, name), getattr(a_i, name), rtol=1e-9, atol=0.0)

@@ -282,12 +282,13 @@ TARGETS: dict[str, tuple[str, float]] = {
     "cold_start.unicycle.auto.wall_s": ("<=", 20.0),
     "cold_start.motorcycle.auto.wall_s": ("<=", 40.0),
     "warm_start_s": ("<=", 0.5),
+    "gym.motorcycle.overhead_us": ("<=", 30.0),
 }
 
 # The parts of the bench (`unimoto bench --only PART,...`), in the order they run. The cold
 # start runs before the others: its background compiles are killed when it ends, and the
 # warm start reads the cache it filled.
-PARTS = ("riccati", "cold", "warm", "vehicles", "dispatch", "sweep", "memory")
+PARTS = ("riccati", "cold", "warm", "vehicles", "dispatch", "gym", "sweep", "memory")
 
 
 def _value(figures: dict[str, Any], key: str) -> float | None:
@@ -339,6 +340,10 @@ def run_all(*, quick: bool = False, parts: tuple[str, ...] = PARTS) -> dict[str,
             figures["unicycle"] = bl.bench_vehicle("unicycle", out)
         if "dispatch" in parts:
             figures["dispatch"] = {v: bl.bench_dispatch(v) for v in ("motorcycle", "unicycle")}
+        if "gym" in parts and _has_gymnasium():
+            from unimoto.harness.bench.gym import bench_gym
+
+            figures["gym"] = {v: bench_gym(v, out) for v in ("motorcycle", "unicycle")}
         if "sweep" in parts:
             figures.update(bl.bench_sweep(out, cells=4 if quick else 16))
         if "memory" in parts:
@@ -360,6 +365,12 @@ def run_all(*, quick: bool = False, parts: tuple[str, ...] = PARTS) -> dict[str,
     figures["targets"] = {k: {"op": op, "bound": b} for k, (op, b) in TARGETS.items()}
     figures["meets"] = {k: _meets(_value(figures, k), rule) for k, rule in TARGETS.items()}
     return figures
+
+
+def _has_gymnasium() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("gymnasium") is not None
 
 
 def _cpu_model() -> str | None:
@@ -426,6 +437,18 @@ def format_all(f: dict[str, Any]) -> str:
                 None,
             )
         )
+    for vehicle, g in f.get("gym", {}).items():
+        same = "the same episode" if g["same_episode"] else "DIFFERENT episodes"
+        rows.append(
+            (
+                f"{vehicle} Gymnasium step() {g['step_us']:.0f} us - pipeline "
+                f"{g['pipeline_us']:.0f} us ({same}; made {g['made_overhead_us']:.1f} us)",
+                f"{g['overhead_us']:.1f} us",
+                f"gym.{vehicle}.overhead_us" if vehicle == "motorcycle" else None,
+            )
+        )
+    if "gym" in f.get("parts", ()) and "gym" not in f:
+        rows.append(("Gymnasium step(): not measured (gymnasium is not installed)", "-", None))
     for vehicle, c in f.get("cold_start", {}).items():
         a, comp = c["auto"], c["compiled"]
         rows += [

@@ -2,12 +2,15 @@
 
 The environment is the scenario's run with the action in the place of the controller's
 output: the true plant, the reference, the perturbations, the sensors with their noise
-and rates, and (unless `estimator=False`) the scenario's estimator in the loop. It drives
-the loop's own stages (harness/loop.py): `reset` is `_Loop.start` and the first half of
-step 0 (`_Loop.sense`: sample, check, estimate); `step(u)` is `_Loop.act(k, belief, u)`
-(record u, advance the plant one control period, the filter's prediction) and then
-`_Loop.sense(k + 1)`. `unimoto.run` with a controller object runs the same two methods
-(`_Loop.staged_steps`), so a policy gives the same trajectory both ways.
+and rates, and (unless `estimator=False`) the scenario's estimator in the loop. It runs
+the pipeline's own stages (harness/pipeline/): `reset` is `_Loop.start` and the first
+half of step 0; `step(u)` records u as step k's input and makes two calls of
+harness/gym/kernels.py, `given_input` (advance the plant one control period, the
+filter's prediction: `actuate`) and `observed` (sample, check and estimate step k + 1:
+`sense`, with the observation's channels, the tracking error and the eq. 7.15 cost),
+each one compiled call on the compiled backend. With a plugin estimator the loop's
+stage methods run around it instead (`_Loop.act`, `_Loop.sense`). `unimoto.run` with a
+controller object runs the same stages, so a policy gives the same trajectory both ways.
 
 Spaces: harness/gym/spaces.py. Reward: harness/gym/reward.py (eq. 7.15), or a callable.
 Endings: `terminated` when the step's status is fell, diverged, infeasible or
@@ -29,6 +32,7 @@ shape or not finite is always refused.
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -39,6 +43,7 @@ import gymnasium
 import numpy as np
 
 from unimoto.harness.build import Setup, build
+from unimoto.harness.gym.kernels import GIVEN, OBSERVED
 from unimoto.harness.gym.reward import Eq715Reward, Transition, eq715_weights
 from unimoto.harness.gym.spaces import (
     OBSERVATION_MODES,
@@ -55,16 +60,23 @@ from unimoto.harness.loop import (
     failure_of,
     observability_summary,
 )
-from unimoto.harness.pipeline import records, stages
+from unimoto.harness.pipeline import codes, records, stages
 from unimoto.harness.plants.cache import PlantCache
 from unimoto.harness.scenario import Scenario, load_named, one_line, validate_overridden
 from unimoto.models.base import FloatArray
 from unimoto.models.belief import Belief
 from unimoto.models.errors import EstimatorError, ScenarioError, UnimotoError
-from unimoto.models.kernel import Backend
+from unimoto.models.kernel import Backend, entry
+
+_SENSED = True  # `_sense`'s belief on the kernel path (the filter's is in its record)
+STAGE_CHANNELS = entry(stages.channels)
 
 # Statuses that end an episode as `terminated` (the MDP's own end, not the time limit).
 TERMINAL = ("fell", "diverged", "infeasible", "plugin_error")
+
+
+def _within(v: float, lo: float, hi: float) -> bool:
+    return lo <= v <= hi
 
 
 class ActionError(UnimotoError, ValueError):
@@ -89,8 +101,8 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
     "estimate" or "state" (spaces.py); estimator: False leaves the scenario's estimator out
     (its sensors and their noise stay); reward: a callable of a `Transition` (default the
     eq. 7.15 reward); on_bounds: "clip" or "raise"; backend: "compiled", "interpreted" or
-    "auto" (the stage kernels' backend, models/kernel.py; auto: interpreted, as a staged
-    run's). A subclass's VEHICLE refuses a scenario of another vehicle.
+    "auto" (the kernels' backend, models/kernel.py; auto: interpreted, which compiles
+    nothing). A subclass's VEHICLE refuses a scenario of another vehicle.
     """
 
     metadata: dict[str, Any] = {"render_modes": []}
@@ -145,6 +157,8 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
         self.reward_fn: Callable[[Transition], float] = reward or Eq715Reward(q, r)
         self.model = model
         self.box = action_space(setup.plant, model.m)
+        self._lo, self._hi = self.box.low.tolist(), self.box.high.tolist()
+        self._bounded = not all(map(math.isinf, self._lo + self._hi))
         self.action_space = self.box  # type: ignore[assignment]
         self.observation_space = observation_space(self.mode, model.n, k)  # type: ignore[assignment]
         self._setup = setup
@@ -155,8 +169,18 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
         self._belief: Belief | None = None
         self._ended: Failure | None = None
         self._done = False
-        self._z = np.zeros(k)
-        self._fresh = np.zeros(k)
+        self._measured = np.zeros(2 * k)  # the measured observation: z, then the flags
+        self._z, self._fresh = self._measured[:k], self._measured[k:]
+        self._state = np.zeros(3 * model.n)  # the state observation: x, x_ref, e
+        self._e = self._state[2 * model.n :]
+        self._fast: tuple[Callable[..., Any], Callable[..., Any]] | None = None
+        self._args: tuple[Any, ...] = ()
+        self._eq715 = self.reward_fn if isinstance(self.reward_fn, Eq715Reward) else None
+        # The kernel's outputs (observation channels, flags, state) and the eq. 7.15 weights.
+        w = (q, r) if self._eq715 is None else (self._eq715.q, self._eq715.r)
+        q_w = np.ascontiguousarray(w[0], dtype=np.float64)
+        self._out = (self._z, self._fresh, self._state, q_w, float(w[1]))
+        self._cost = 0.0
         self._wall0 = 0.0
 
     # -- building
@@ -195,9 +219,11 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
         self._loop = loop = _Loop(scn, setup, self.backend, None)
         self._stage = loop.stages()
         self._k, self._ended, self._done = 0, None, False
+        self._measured[:] = 0.0
         self._wall0 = time.perf_counter()
         try:
             loop.start()
+            self._fast = self._kernels(loop)
             sensed = self._sense(0)
         except RUN_FAILURES as exc:
             sensed = failure_of(exc, 0.0)
@@ -216,18 +242,21 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
         if self._ended is not None:  # failed at reset: nothing to act on
             self._done = True
             return self._observation(), 0.0, True, False, self._info(clipped)
-        assert self._belief is not None
         reward = 0.0
         try:
-            failed = loop.act(k, self._belief, stage, u)
-            sensed: Belief | Failure | None = failed
-            if failed is None:
+            sensed: object = self._act(k, u)
+            if sensed is None:
                 self._k = k + 1
                 sensed = self._sense(k + 1)
         except RUN_FAILURES as exc:
             sensed = failure_of(exc, loop.count and float(loop.arrays.t[loop.count - 1]))
         if loop.count == k + 2:  # the state the input led to was sampled
-            reward = float(self.reward_fn(self._transition(k, u)))
+            if self._eq715 is not None and self._fast is not None:  # the kernel's cost
+                reward = -0.5 * loop.dt * self._cost
+            elif self._eq715 is not None:
+                reward = self._eq715.of(self._e, u, loop.arrays.u_ref[k], loop.dt)
+            else:
+                reward = float(self.reward_fn(self._transition(k, u)))
         terminated = isinstance(sensed, Failure)
         truncated = sensed is None
         if terminated:
@@ -237,44 +266,89 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
 
     # -- the parts of a step
 
-    def _sense(self, k: int) -> Belief | Failure | None:
-        """`_Loop.sense` of step k, and the measured channels' observation of it."""
-        loop, stage = self._loop, self._stage
-        assert loop is not None and stage is not None
+    def _kernels(self, loop: _Loop) -> tuple[Callable[..., Any], Callable[..., Any]] | None:
+        """The compiled (or interpreted) entries of step.py's `observed` and `given_input`
+        for this episode's records; None with a plugin estimator (the loop's stage methods
+        run around it)."""
+        if self._setup.estimator is not None and loop.filt is None:
+            return None
+        p, s, f, log, run = self._setup.plant.record, loop.sensors, loop.filt, loop.log, loop.run  # type: ignore[attr-defined]
+        sense = OBSERVED.caller(
+            self.backend, 0, False, loop.contacts(), p, s, f, log, run, *self._out
+        )
+        given = GIVEN.caller(self.backend, 0, p, s, f, log, run)
+        self._args = (p, s, f, log, run)
+        return sense, given
+
+    def _sense(self, k: int) -> object:
+        """The first half of step k (`_Loop.sense`), and the observation's channels and
+        tracking error; a Failure, None after the last sample, else the belief (kernel
+        path: True in its place)."""
+        loop = self._loop
+        assert loop is not None
+        if self._fast is not None:
+            p, s, f, log, run = self._args
+            code, f1, f2, self._cost = self._fast[0](
+                k, k == loop.n_steps, loop.contacts(), p, s, f, log, run, *self._out
+            )
+            loop.count = k + 1
+            if code == codes.GO:
+                return _SENSED
+            if code == codes.SAMPLED:
+                return None
+            return loop.failure_of_step(k, code, f1, f2)
+        stage = self._stage
+        assert stage is not None
         sensed = loop.sense(k, stage)
         self._fresh[:] = 0.0
+        a = loop.arrays
+        n = self.model.n
+        self._state[:n], self._state[n : 2 * n] = a.x[k], a.x_ref[k]
+        self._e[:] = self.model.error(a.x[k], a.x_ref[k])
         if isinstance(sensed, Belief):
             self._belief = sensed
             if len(self._z):
-                s = loop.sensors
-                z, _ = stage.measure(k, s, loop.log.x[k])
-                due = k % s.every == 0
-                self._z[due] = z
-                self._fresh[due] = 1.0
+                STAGE_CHANNELS.run(self.backend)(
+                    k, loop.sensors, loop.log.x[k], self._z, self._fresh
+                )
         return sensed
+
+    def _act(self, k: int, u: FloatArray) -> Failure | None:
+        """The second half of step k with the input u (`_Loop.act`)."""
+        loop = self._loop
+        assert loop is not None
+        if self._fast is None:
+            assert self._stage is not None and self._belief is not None
+            return loop.act(k, self._belief, self._stage, u)
+        loop.arrays.u[k] = u
+        code, f1, f2 = self._fast[1](k, *self._args)
+        return None if code == codes.GO else loop.failure_of_step(k, code, f1, f2)
 
     def _action(self, action: FloatArray) -> tuple[FloatArray, bool]:
         """The action as the input of the step: checked, clipped or refused."""
-        try:
-            u = np.array(action, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            raise ActionError(f"action: expected {self.model.m} numbers, got {action!r}") from None
         m = self.model.m
-        if u.shape != (m,) or np.ndim(action) > 1:
-            raise ActionError(f"action: expected shape ({m},), got {np.shape(action)}")
-        if not np.all(np.isfinite(u)):
-            raise ActionError(f"action: not finite: {u.tolist()}")
-        lo, hi = self.box.low, self.box.high
-        outside = (u < lo) | (u > hi)
-        if not outside.any():
+        if type(action) is np.ndarray and action.dtype == np.float64 and action.shape == (m,):
+            u = action.copy()  # the usual action: no conversion
+        else:
+            try:
+                u = np.array(action, dtype=np.float64).reshape(-1)
+            except (TypeError, ValueError):
+                raise ActionError(f"action: expected {m} numbers, got {action!r}") from None
+            if u.shape != (m,) or np.ndim(action) > 1:
+                raise ActionError(f"action: expected shape ({m},), got {np.shape(action)}")
+        vals = u.tolist()
+        if not all(map(math.isfinite, vals)):
+            raise ActionError(f"action: not finite: {vals}")
+        if not self._bounded or all(map(_within, vals, self._lo, self._hi)):
             return u, False
         if self.on_bounds == "raise":
             names = self.model.input_names
-            j = int(np.argmax(outside))
+            j = next(j for j, v in enumerate(vals) if not _within(v, self._lo[j], self._hi[j]))
             raise ActionError(
-                f"action: {names[j]} = {u[j]:g} outside [{lo[j]:g}, {hi[j]:g}] (on_bounds: raise)"
+                f"action: {names[j]} = {vals[j]:g} outside [{self._lo[j]:g}, {self._hi[j]:g}] "
+                "(on_bounds: raise)"
             )
-        return np.clip(u, lo, hi), True
+        return np.clip(u, self.box.low, self.box.high), True
 
     def _transition(self, k: int, u: FloatArray) -> Transition:
         loop = self._loop
@@ -285,7 +359,7 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
             t=float(a.t[k + 1]),
             x=x,
             x_ref=x_ref,
-            e=self.model.error(x, x_ref),
+            e=self._e.copy(),
             u=u,
             u_ref=a.u_ref[k].copy(),
             dt=loop.dt,
@@ -297,15 +371,15 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
         i = max(loop.count - 1, 0)
         a = loop.arrays
         if self.mode == "measured":
-            return np.concatenate([self._z, self._fresh])
+            return self._measured.copy()
         if self.mode == "estimate":
-            if self._belief is not None and i == self._k and self._ended is None:
-                b = self._belief if i < loop.n_steps else self._setup.estimator.belief  # type: ignore[union-attr]
-                return np.array(b.x, dtype=np.float64)
             assert a.x_hat is not None
-            return np.array(a.x_hat[max(i - 1, 0)], dtype=np.float64)
-        x, x_ref = a.x[i], a.x_ref[i]
-        return np.concatenate([x, x_ref, self.model.error(x, x_ref)])
+            if self._ended is not None or i != self._k:  # failed: the last estimate recorded
+                return a.x_hat[max(i - 1, 0)].copy()
+            if i < loop.n_steps:
+                return a.x_hat[i].copy()
+            return np.array(self._setup.estimator.belief.x, dtype=np.float64)  # type: ignore[union-attr]
+        return self._state.copy()
 
     def _info(self, clipped: bool) -> dict[str, Any]:
         loop = self._loop

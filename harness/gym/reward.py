@@ -20,6 +20,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from unimoto.harness.gym.kernels import eq715_cost
 from unimoto.models.base import FloatArray
 
 
@@ -54,8 +55,11 @@ class Eq715Reward:
     r: float
 
     def __call__(self, step: Transition) -> float:
-        e, du = step.e, step.u - step.u_ref
-        return -0.5 * step.dt * float(e @ (self.q * e) + self.r * (du @ du))
+        return self.of(step.e, step.u, step.u_ref, step.dt)
+
+    def of(self, e: FloatArray, u: FloatArray, u_ref: FloatArray, dt: float) -> float:
+        """The reward of a step from its parts (the environment's own call: no Transition)."""
+        return -0.5 * dt * eq715_cost(e, self.q, self.r, u - u_ref)
 
 
 def eq715_weights(controller: object, vehicle: str) -> tuple[FloatArray, float]:

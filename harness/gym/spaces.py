@@ -10,9 +10,11 @@ unbounded (+-inf).
 Observation (float64), by mode:
 
     measured  (2k,) the k measured channels of `estimator.measure`, in that order and in
-              the model's units, each held at its latest measurement (every channel is
-              measured at t = 0), then k flags: 1.0 where the channel was measured at
-              this step, 0.0 where it was held (a slower sensor, the last sample)
+              the model's units, each held at its latest delivered reading (0.0 before
+              the first: every channel delivers at t = 0 unless a latency or a dropout
+              of `disturbance.perturbations` delays it), then k flags: 1.0 where the
+              channel delivered at this step, 0.0 where it was held (a slower sensor, a
+              late or dropped sample, the last sample)
     estimate  (n,) the estimator's belief after this step's measurement (state order)
     state     (3n,) the true state x, the reference x_ref and the tracking error
               x - x_ref (angles wrapped), in the model's state order

@@ -134,13 +134,22 @@ def delivered(k: int, s: Sensors, c: int) -> int:
 
 
 @kernel
+def reading(s: Sensors, j: int, c: int) -> float:
+    """Channel c's reading of the sample of step j: x_j[idx[c]] (from the ring buffer) plus
+    its noise and outlier, angles wrapped."""
+    v = s.buf[j % s.buf.shape[0], s.idx[c]] + s.noise[j, c] * s.std[c]
+    if s.extra[j, c] != 0.0:
+        v += s.extra[j, c]
+    return vehicles.wrap(v) if s.angle[c] else v
+
+
+@kernel
 def measure(k: int, s: Sensors, x: FloatArray) -> tuple[FloatArray, np.ndarray]:
     """(z, idx) delivered at step k (`sensors.Channels.sample`): for each channel c the
-    sample of step j = k - lag[c] (x_j taken from the ring buffer, x_j = x at step k itself
-    without latency), z = x_j[idx] + noise_j std + extra_j, angles wrapped; none where the
-    sample of j is not due or was dropped. Called once a step: it stores x in the buffer."""
-    depth = s.buf.shape[0]
-    s.buf[k % depth] = x
+    `reading` of the sample of step j = k - lag[c] (x_j = x at step k itself without
+    latency); none where the sample of j is not due or was dropped. Called once a step: it
+    stores x in the buffer."""
+    s.buf[k % s.buf.shape[0]] = x
     n_due = 0
     for c in range(len(s.idx)):
         if delivered(k, s, c) >= 0:
@@ -151,13 +160,23 @@ def measure(k: int, s: Sensors, x: FloatArray) -> tuple[FloatArray, np.ndarray]:
     for c in range(len(s.idx)):
         j = delivered(k, s, c)
         if j >= 0:
-            v = s.buf[j % depth, s.idx[c]] + s.noise[j, c] * s.std[c]
-            if s.extra[j, c] != 0.0:
-                v += s.extra[j, c]
-            z[i] = vehicles.wrap(v) if s.angle[c] else v
+            z[i] = reading(s, j, c)
             idx[i] = s.idx[c]
             i += 1
     return z, idx
+
+
+@kernel
+def channels(k: int, s: Sensors, x: FloatArray, z: FloatArray, fresh: FloatArray) -> None:
+    """`measure` by channel (harness/gym's observation): z[c] the reading channel c delivers
+    at step k and fresh[c] 1.0, or z[c] left as it was and fresh[c] 0.0."""
+    s.buf[k % s.buf.shape[0]] = x
+    for c in range(len(s.idx)):
+        j = delivered(k, s, c)
+        fresh[c] = 0.0
+        if j >= 0:
+            z[c] = reading(s, j, c)
+            fresh[c] = 1.0
 
 
 @kernel
