@@ -41,6 +41,7 @@ from unimoto.harness.output.atomic import (
     write_atomic,
     write_text_atomic,
 )
+from unimoto.harness.output.l2_gain import error_weights, l2_gain
 from unimoto.harness.output.provenance import fingerprint
 from unimoto.harness.pipeline import warm
 from unimoto.harness.plants.cache import PlantCache
@@ -345,6 +346,7 @@ def _metrics(
             if scenario.disturbance.perturbations
             else {}
         ),
+        **_delivered_gain(scenario, setup, arrays),
         **assessed,
         **_outcome_extras(loop),
         "warnings": _warnings(scenario, loop),
@@ -354,6 +356,17 @@ def _metrics(
         "settings": scenario.model_dump(mode="json"),
         "provenance": fingerprint(scenario_yaml),
     }
+
+
+def _delivered_gain(scenario: Scenario, setup: Setup, arrays: RunArrays) -> dict[str, Any]:
+    """{"l2_gain": ...} of a run with injected forces (harness/output/l2_gain.py), else {}."""
+    q, _ = error_weights(scenario.controller, scenario.vehicle)
+    rho = getattr(scenario.controller, "rho", None)
+    gain = l2_gain(
+        setup.model, arrays, q, list(scenario.disturbance.perturbations),
+        rho=None if rho is None or scenario.controller.kind != "hinf" else float(rho),
+    )  # fmt: skip
+    return {} if gain is None else {"l2_gain": gain}
 
 
 def _warnings(scenario: Scenario, loop: LoopResult) -> list[str]:

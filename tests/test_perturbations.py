@@ -223,3 +223,41 @@ def test_the_model_plant_refuses_a_push_and_takes_a_latency() -> None:
         ],
     )
     assert scn.disturbance.perturbations[0].kind == "sensor_latency"
+
+
+def test_the_delivered_l2_gain_is_the_ratio_of_the_recorded_norms() -> None:
+    """metrics["l2_gain"] (harness/output/l2_gain.py) recomputed from the arrays: ||d|| of a
+    push of impulse J over T is |J| / sqrt(T) (a constant force J / T held T seconds), and
+    each window's and the run's gain is ||e||_Q / ||d|| over its periods, e paired with
+    the d that led to it. Two pushes: two windows, split at the second push."""
+    second = "{kind: push, body: chassis, impulse: [0, 10, 0], start: 1.5, duration: 0.02}"
+    out = unimoto.run(
+        "unicycle_circle",
+        overrides=["duration=2", f"disturbance.perturbations=[{PUSH}, {second}]"],
+        backend="interpreted",
+    )
+    g = out.metrics["l2_gain"]
+    a = out.arrays
+    q = np.array([10.0, 10.0, 10.0])  # unicycle_circle's controller.q
+    model = unicycle_model()
+    e = model.error(a["x"][1:], a["x_ref"][1:])
+    we, d2, dt = np.sum(q * e * e, axis=1), np.sum(a["d_wrench"][:-1] ** 2, axis=1), 0.01
+    j1, j2 = np.hypot(3.0, 20.0), 10.0
+    assert g["run"]["d"] == pytest.approx(np.hypot(j1 / np.sqrt(0.05), j2 / np.sqrt(0.02)))
+    assert g["run"]["d"] == pytest.approx(np.sqrt(d2.sum() * dt), rel=1e-12)
+    assert g["run"]["e_Q"] == pytest.approx(np.sqrt(we.sum() * dt), rel=1e-12)
+    assert g["run"]["gain"] == pytest.approx(g["run"]["e_Q"] / g["run"]["d"], rel=1e-12)
+    w1, w2 = g["windows"]
+    assert (w1["start"], w1["end"], w2["start"], w2["end"]) == (1.0, 1.5, 1.5, 2.0)
+    assert w1["d"] == pytest.approx(j1 / np.sqrt(0.05), rel=1e-12)
+    assert w2["d"] == pytest.approx(j2 / np.sqrt(0.02), rel=1e-12)
+    assert w1["e_Q"] == pytest.approx(np.sqrt(we[100:150].sum() * dt), rel=1e-12)
+    assert w2["gain"] == pytest.approx(np.sqrt(we[150:200].sum() * dt) / w2["d"], rel=1e-12)
+    assert g["rho"] == 10.0 and g["q"] == [10.0, 10.0, 10.0]
+    # Without forces there is no figure to give.
+    assert (
+        "l2_gain"
+        not in unimoto.run(
+            "unicycle_circle", overrides=["duration=0.5"], backend="interpreted"
+        ).metrics
+    )

@@ -44,7 +44,7 @@ import numpy as np
 
 from unimoto.harness.build import Setup, build
 from unimoto.harness.gym.kernels import GIVEN, OBSERVED
-from unimoto.harness.gym.reward import Eq715Reward, Transition, eq715_weights
+from unimoto.harness.gym.reward import Eq715Reward, Transition
 from unimoto.harness.gym.spaces import (
     OBSERVATION_MODES,
     ObservationMode,
@@ -60,6 +60,7 @@ from unimoto.harness.loop import (
     failure_of,
     observability_summary,
 )
+from unimoto.harness.output.l2_gain import error_weights
 from unimoto.harness.pipeline import codes, records, stages
 from unimoto.harness.plants.cache import PlantCache
 from unimoto.harness.scenario import Scenario, load_named, one_line, validate_overridden
@@ -153,7 +154,7 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
                 f"{where}: observation 'estimate' needs an estimator in the loop; "
                 f"offered: {'measured, ' if k else ''}state"
             )
-        q, r = eq715_weights(self.scenario.controller, self.scenario.vehicle)
+        q, r = error_weights(self.scenario.controller, self.scenario.vehicle)
         self.reward_fn: Callable[[Transition], float] = reward or Eq715Reward(q, r)
         self.model = model
         self.box = action_space(setup.plant, model.m)

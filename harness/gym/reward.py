@@ -18,8 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
-import numpy as np
-
 from unimoto.harness.gym.kernels import eq715_cost
 from unimoto.models.base import FloatArray
 
@@ -60,13 +58,3 @@ class Eq715Reward:
     def of(self, e: FloatArray, u: FloatArray, u_ref: FloatArray, dt: float) -> float:
         """The reward of a step from its parts (the environment's own call: no Transition)."""
         return -0.5 * dt * eq715_cost(e, self.q, self.r, u - u_ref)
-
-
-def eq715_weights(controller: object, vehicle: str) -> tuple[FloatArray, float]:
-    """(q, r) of a scenario's controller section: its own, else the vehicle's defaults."""
-    from unimoto.harness.build import DEFAULT_Q
-
-    q = getattr(controller, "q", None)
-    r = getattr(controller, "r", None)
-    q_arr = np.asarray(q if q is not None else DEFAULT_Q[vehicle], dtype=np.float64)
-    return q_arr, float(r) if r is not None else 0.1
