@@ -17,6 +17,7 @@ from unimoto.harness import perturbations
 from unimoto.harness.build import build
 from unimoto.harness.cli import main
 from unimoto.harness.loop import _Loop
+from unimoto.harness.output.describe import describe_metrics
 from unimoto.harness.pipeline import stages
 from unimoto.harness.pipeline.records import sensors_record
 from unimoto.harness.plants.forces import apply_forces
@@ -254,6 +255,12 @@ def test_the_delivered_l2_gain_is_the_ratio_of_the_recorded_norms() -> None:
     assert w1["e_Q"] == pytest.approx(np.sqrt(we[100:150].sum() * dt), rel=1e-12)
     assert w2["gain"] == pytest.approx(np.sqrt(we[150:200].sum() * dt) / w2["d"], rel=1e-12)
     assert g["rho"] == 10.0 and g["q"] == [10.0, 10.0, 10.0]
+    # `unimoto inspect` lists both pushes and the gains (harness/output/describe.py).
+    lines = describe_metrics(out.metrics)
+    i = lines.index("perturbations: 2")
+    assert lines[i + 1].startswith("  - push body=chassis start=1 impulse=[3, -20, 0]")
+    assert lines[i + 3] == (f"l2 gain (||e||_Q / ||d||): run {g['run']['gain']:.4g}  (rho 10)")
+    assert lines[i + 5].startswith("  - push #1 [1.5, 2] s: ")
     # Without forces there is no figure to give.
     assert (
         "l2_gain"

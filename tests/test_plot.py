@@ -15,6 +15,7 @@ from unimoto.harness.output.plot import (
     check_figures,
     errors_figure,
     figure_pixels,
+    force_windows,
     inputs_figure,
     path_figure,
     plot_run,
@@ -207,3 +208,20 @@ def test_attenuation_axes_say_what_they_hold() -> None:
     assert ax_run.get_ylabel().startswith("error energy")
     assert "time integrals of" in ax_run.get_title() and "m, rad" in ax_run.get_title()
     assert "m/s, rad/s" in ax_d.get_title()  # d is in the units of the state rates
+
+
+def test_injected_forces_are_shaded_where_they_act() -> None:
+    """A push over control periods 100-104 and a gust from 200 to the end: the states and
+    errors figures shade exactly [t_100, t_105) and [t_200, t_end) on every axis."""
+    a = make_arrays(seed=2)
+    N = len(a.t)
+    a.d_wrench = np.zeros((N, 6))
+    a.d_wrench[100:105, 1] = 400.0
+    a.d_wrench[200:, 0] = 5.0
+    want = [(a.t[100], a.t[105]), (a.t[200], a.t[N - 1])]
+    np.testing.assert_allclose(force_windows(a), want, rtol=1e-12)
+    for fig in (states_figure(a), errors_figure(a)):
+        for ax in fig.axes:
+            got = [(p.get_x(), p.get_x() + p.get_width()) for p in ax.patches]
+            np.testing.assert_allclose(got, want, rtol=1e-12)
+    assert force_windows(make_arrays(seed=2)) == []  # no forces, no shading

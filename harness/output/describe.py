@@ -56,10 +56,60 @@ def describe_metrics(m: dict[str, Any]) -> list[str]:
     lines.append(f"late rmse: {_fmt_errors(m.get('late_rmse'))}")
     if "estimation_rmse" in m:
         lines.append(f"estimation rmse: {_fmt_errors(m['estimation_rmse'])}")
+    lines.extend(describe_perturbations(m))
     warnings = m.get("warnings") or []
     lines.append(f"warnings: {len(warnings)}")
     lines.extend(f"  - {w}" for w in warnings)
     return lines
+
+
+def perturbation_label(p: dict[str, Any]) -> str:
+    """One perturbation of the metrics' list in a few words: its kind, then its
+    parameters that are set (`push body=chassis impulse=[0, 20, 0] start=10 ...`)."""
+    skip = ("kind", "stream")
+    parts = [str(p.get("kind", "?"))]
+    for k, v in p.items():
+        if k in skip or v is None or v == [] or v == (0.0, 0.0, 0.0) or v == [0.0, 0.0, 0.0]:
+            continue
+        parts.append(f"{k}={_short(v)}")
+    return " ".join(parts)
+
+
+def _short(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_short(x) for x in v) + "]"
+    return str(v)
+
+
+def describe_perturbations(m: dict[str, Any]) -> list[str]:
+    """The perturbations of a run (issue 20) and the L2 gain it delivered from the forces
+    (docs/metrics.md), a line each; none for a run without perturbations."""
+    perts = m.get("perturbations") or []
+    if not isinstance(perts, list) or not perts:
+        return []
+    lines = [f"perturbations: {len(perts)}"]
+    lines.extend(f"  - {perturbation_label(p)}" for p in perts if isinstance(p, dict))
+    gain = m.get("l2_gain")
+    if isinstance(gain, dict) and isinstance(gain.get("run"), dict):
+        rho = gain.get("rho")
+        run = gain["run"]
+        lines.append(
+            f"l2 gain (||e||_Q / ||d||): run {_gain(run)}"
+            + (f"  (rho {rho:g})" if isinstance(rho, int | float) else "")
+        )
+        for w in gain.get("windows") or []:
+            lines.append(
+                f"  - {w.get('kind')} #{w.get('perturbation')} "
+                f"[{w.get('start', 0.0):g}, {w.get('end', 0.0):g}] s: {_gain(w)}"
+            )
+    return lines
+
+
+def _gain(g: dict[str, Any]) -> str:
+    v = g.get("gain")
+    return "-" if not isinstance(v, int | float) else f"{v:.4g}"
 
 
 # What a run's metrics file holds, at least: key -> the JSON types it may have.

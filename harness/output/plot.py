@@ -28,6 +28,7 @@ ROW_HEIGHT_IN = 1.8  # [in] height per subplot row of the time-series figures
 MIN_HEIGHT_IN = 3.0
 
 REF, TRUE, EST = "red", "blue", "green"
+FORCE = "orange"  # the intervals of injected forces (pushes, gusts)
 REF_LS, TRUE_LS, EST_LS = ":", "-", "--"
 BAND = "gray"
 
@@ -150,6 +151,26 @@ def path_figure(arrays: RunArrays, *, title: str = "") -> Figure:
     return fig
 
 
+def force_windows(arrays: RunArrays) -> list[tuple[float, float]]:
+    """The time intervals [t0, t1) over which a force was injected (the .npz's d_wrench
+    nonzero over whole control periods), merged where consecutive; none without forces."""
+    d = arrays.d_wrench
+    if d is None or len(arrays.t) < 2:
+        return []
+    on = np.any(d[: len(arrays.t) - 1] != 0.0, axis=1)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
+    t = arrays.t
+    return [(float(t[a]), float(t[b])) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def _mark_forces(ax: Axes, windows: list[tuple[float, float]]) -> None:
+    """Shade each injected force's interval (orange), labelled once."""
+    for i, (t0, t1) in enumerate(windows):
+        ax.axvspan(
+            t0, t1, color=FORCE, alpha=0.35, lw=0, label="injected force" if i == 0 else None
+        )
+
+
 def _stack(fig: Figure, rows: int) -> list[Axes]:
     axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
     for ax in axes:
@@ -164,11 +185,13 @@ def states_figure(arrays: RunArrays, *, title: str = "") -> Figure:
     t, n = arrays.t, len(arrays.state_names)
     true = on_reference_branch(arrays, arrays.x)  # angles without 2 pi jumps
     est = None if arrays.x_hat is None else on_reference_branch(arrays, arrays.x_hat)
+    windows = force_windows(arrays)
     for i, (ax, name) in enumerate(zip(_stack(fig, n), arrays.state_names, strict=True)):
         ax.plot(t, arrays.x_ref[:, i], color=REF, lw=2.0, ls=REF_LS, label="reference")
         ax.plot(t, true[:, i], color=TRUE, lw=1.0, ls=TRUE_LS, label="true")
         if est is not None:
             ax.plot(t, est[:, i], color=EST, lw=1.0, ls=EST_LS, label="estimate")
+        _mark_forces(ax, windows)
         ax.set_ylabel(f"{name} [{unit(name)}]")
         _legend(ax)
     if title:
@@ -183,9 +206,11 @@ def errors_figure(
     fig = _figure("errors", arrays)
     e = tracking_errors(arrays, angle_states=angle_states)
     n = len(arrays.state_names)
+    windows = force_windows(arrays)
     for i, (ax, name) in enumerate(zip(_stack(fig, n), arrays.state_names, strict=True)):
         ax.plot(arrays.t, e[:, i], color=TRUE, lw=1.0, label=f"{name} - {name}_ref")
         ax.axhline(0.0, color="k", lw=0.5, label="zero")
+        _mark_forces(ax, windows)
         ax.set_ylabel(f"e_{name} [{unit(name)}]")
         _legend(ax)
     fig.suptitle(f"{title}: {ERROR_SIGN}" if title else ERROR_SIGN)
