@@ -268,3 +268,26 @@ def test_the_delivered_l2_gain_is_the_ratio_of_the_recorded_norms() -> None:
             "unicycle_circle", overrides=["duration=0.5"], backend="interpreted"
         ).metrics
     )
+
+
+def test_the_recording_draws_each_push_as_an_arrow_at_its_body(tmp_path) -> None:
+    """The .rrd of a pushed run: /world/forces/p0 holds an arrow at the chassis's centre for
+    exactly the samples the push acts at (t = 1.00 ... 1.04 s), along J (scaled to 1 m: the
+    run's largest force), then a clear; the run's other arrays are untouched by it."""
+    from unimoto.harness.output.recording_read import read_column, summarize
+
+    out = unimoto.run(
+        "unicycle_circle",
+        overrides=["duration=1.5", f"disturbance.perturbations=[{PUSH}]"],
+        out_dir=tmp_path,
+        backend="interpreted",
+    )
+    rrd = tmp_path / "unicycle_circle.rrd"
+    t, vec = read_column(rrd, "/world/forces/p0", "Arrows3D:vectors")
+    _, org = read_column(rrd, "/world/forces/p0", "Arrows3D:origins")
+    np.testing.assert_allclose(t, [1.0, 1.01, 1.02, 1.03, 1.04], atol=1e-9)
+    J = np.array([3.0, -20.0, 0.0])
+    np.testing.assert_allclose(vec, np.tile(J / np.linalg.norm(J), (5, 1)), rtol=1e-6)
+    chassis = out.arrays["body_pos"][100:105, 0]
+    np.testing.assert_allclose(org, chassis, rtol=0, atol=1e-6)  # float32 in the file
+    assert summarize(rrd).rows["/world/forces/p0"] == 6  # five arrows and the clear

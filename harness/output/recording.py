@@ -60,6 +60,7 @@ GREEN = (30, 170, 60, 255)
 GREY = (150, 150, 150, 255)
 # The current position in the x-y view: bright on the viewer's dark background.
 MARKER = (255, 200, 40, 255)
+FORCE_RGB = (255, 120, 0, 255)  # the arrows of injected forces (pushes, gusts)
 
 _GROUND_RGBA = (0.55, 0.6, 0.55, 1.0)
 _NAME_OK = re.compile(r"[^A-Za-z0-9_\-]")
@@ -327,6 +328,49 @@ def _log_vehicle_marker(rec: rr.RecordingStream, arrays: RunArrays) -> None:
     )
 
 
+def _log_forces(rec: rr.RecordingStream, arrays: RunArrays, perturbations: Any) -> None:
+    """Each push and gust of the metrics' `perturbations` as an arrow at its body's centre
+    while it acts (world frame; 1 m long for the run's largest force), cleared when it
+    ends: /world/forces/p<i>, i its index in the list."""
+    if arrays.d_wrench is None or arrays.body_pos is None or not isinstance(perturbations, list):
+        return
+    names, t = list(arrays.body_names), arrays.t
+    if len(t) < 2:
+        return
+    dt = float(t[1] - t[0])
+    acting = []
+    for i, p in enumerate(perturbations):
+        if not isinstance(p, dict) or p.get("kind") not in ("push", "gust"):
+            continue
+        if p.get("body") not in names:
+            continue
+        start, duration = float(p.get("start", 0.0)), p.get("duration")
+        if p["kind"] == "push" and duration:
+            force = np.asarray(p["impulse"], dtype=np.float64) / float(duration)
+        else:
+            force = np.asarray(p["force"], dtype=np.float64)
+        stop = start + float(duration) if duration is not None else float(t[-1]) + dt
+        k = np.flatnonzero((t >= start - 1e-9) & (t < stop - 1e-9))
+        if len(k) and np.any(force != 0.0):
+            acting.append((i, names.index(p["body"]), force, k, stop))
+    if not acting:
+        return
+    scale = 1.0 / max(float(np.linalg.norm(f)) for _, _, f, _, _ in acting)
+    for i, b, force, k, stop in acting:
+        path = f"/world/forces/p{i}"
+        rec.send_columns(
+            path,
+            indexes=[_times(t[k])],
+            columns=rr.Arrows3D.columns(
+                origins=arrays.body_pos[k, b, :],
+                vectors=np.tile(force * scale, (len(k), 1)),
+                colors=np.tile(np.array(FORCE_RGB, dtype=np.uint8), (len(k), 1)),
+            ),
+        )
+        rec.set_time(TIMELINE, duration=stop)
+        rec.log(path, rr.Clear(recursive=False))
+
+
 def _log_top(rec: rr.RecordingStream, arrays: RunArrays) -> None:
     """The top-down x-y view: reference, true and estimated paths, and the current position."""
     # A 2D view has y pointing down; flip it once here so the data keep their own (x, y).
@@ -560,6 +604,7 @@ def _write(
     try:
         rec.save(tmp, default_blueprint=build_blueprint(arrays, series))
         _log_scene(rec, arrays)
+        _log_forces(rec, arrays, metrics.get("perturbations"))
         _log_top(rec, arrays)
         _log_series(rec, arrays, angle_states=angle_states)
         _log_checks(rec, arrays.t, series)
