@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,3 +43,11 @@ def moto_point(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     x = rng.normal(size=7) * np.array([5, 5, 2, 0.3, 0.5, 1, 0.2])
     x[5] = rng.uniform(0.5, 8.0)
     return x, rng.normal(size=2)
+
+
+# Tests that compile kernels (models/kernel.py) carry the `compile` mark: on a cold numba
+# cache they take minutes. `python -m pytest` leaves them out (pyproject's addopts);
+# `python -m pytest -m compile` runs them, and .ci/run runs both.
+COMPILE = pytest.mark.compile
+# The backends of a test that runs on both: the compiled one marked.
+BACKENDS = [pytest.param("compiled", marks=COMPILE), "interpreted"]

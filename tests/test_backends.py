@@ -10,8 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.helpers import COMPILE
 from unimoto.models import motorcycle, primitives, unicycle, vehicles
 from unimoto.models.kernel import Entry, entry
+
+pytestmark = COMPILE  # every test here runs the compiled backend
 
 
 def _model_f(code: int, prm: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:

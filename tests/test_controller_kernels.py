@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from tests.helpers import moto_point
+from tests.helpers import COMPILE, moto_point
 from unimoto.controllers import riccati
 from unimoto.controllers.flatness import FlatnessController
 from unimoto.controllers.hinf import HinfController, LqrController
@@ -28,6 +28,8 @@ from unimoto.models.base import Model
 from unimoto.models.belief import Belief
 from unimoto.models.errors import RiccatiInfeasible
 from unimoto.models.kernel import Entry, entry
+
+pytestmark = COMPILE  # every test here runs the compiled backend
 
 
 class _Ref:

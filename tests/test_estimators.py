@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from tests.filterpy_oracle import FilterpyEKF
+from tests.helpers import BACKENDS, COMPILE
 from unimoto.estimators.base import Estimator
 from unimoto.estimators.dkf import (
     DerivativeFreeKF,
@@ -137,7 +138,7 @@ def test_same_seed_same_estimates(name: str) -> None:
     assert not np.array_equal(other.z, circle_log().z[: len(other.z)])
 
 
-@pytest.mark.parametrize("backend", ["compiled", "interpreted"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_ekf_equals_filterpy_across_the_wrap(backend: str) -> None:
     """The EKF's kernels vs filterpy's ExtendedKalmanFilter (the oracle), to 1e-12.
 
@@ -449,6 +450,7 @@ def _start(n: int) -> tuple[FloatArray, FloatArray]:
     )
 
 
+@COMPILE
 @pytest.mark.parametrize("name", sorted(KERNEL_FILTERS))
 def test_kernel_filters_equal_on_both_backends(name: str) -> None:
     """compiled == interpreted, bit for bit: every belief (x, P, velocity) of 300 steps."""
@@ -533,7 +535,7 @@ class _Oracle:
 
 
 @pytest.mark.parametrize("name", ["ukf", "ukf_motorcycle"])
-@pytest.mark.parametrize("backend", ["compiled", "interpreted"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_ukf_equals_filterpy(name: str, backend: str) -> None:
     """The UKF's kernels against filterpy's UnscentedKalmanFilter over 300 seeded steps
     (measured: equal bit for bit on both backends; 1e-12 allowed for other BLAS builds)."""
@@ -575,7 +577,7 @@ def test_dkf_kalman_steps_equal_filterpy() -> None:
         np.testing.assert_allclose(P, kf.P, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("backend", ["compiled", "interpreted"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_kernel_filters_raise_as_before(backend: str) -> None:
     """The status codes come back as the exceptions the filterpy filters raised."""
     ukf = UKF(model=UNI, meas_std=[0.05, 0.0, 0.05], backend=backend)  # type: ignore[arg-type]

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from tests.filterpy_oracle import FilterpyEKF
-from tests.helpers import moto_point
+from tests.helpers import BACKENDS, COMPILE, moto_point
 from unimoto.estimators import hinf_kf
 from unimoto.estimators import observability as obs
 from unimoto.estimators.ekf import EKF
@@ -19,6 +19,8 @@ from unimoto.estimators.hinf_kf import HInfinityKF
 from unimoto.estimators.observability import unobservable_states
 from unimoto.models import motorcycle, unicycle, vehicles
 from unimoto.models.errors import EstimatorError
+
+pytestmark = COMPILE  # every test here runs the compiled backend
 
 TOL = 1e-12
 
@@ -81,7 +83,7 @@ def test_ekf_equals_filterpy_on_both_vehicles(vehicle: str) -> None:
         assert rel(b.x, oracle.x) < TOL and rel(b.P, oracle.P) < TOL
 
 
-@pytest.mark.parametrize("backend", ["compiled", "interpreted"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_hinf_refusals_are_the_same_codes_on_both_backends(backend: str) -> None:
     """A theta too large at run time and a singular D: the kernels' codes, the object's
     messages, on either backend."""

@@ -19,6 +19,7 @@ gymnasium = pytest.importorskip("gymnasium")
 
 import unimoto  # noqa: E402
 import unimoto.gym  # noqa: E402
+from tests.helpers import COMPILE, ROOT  # noqa: E402
 from unimoto.harness.build import build  # noqa: E402
 from unimoto.models.belief import Belief  # noqa: E402
 from unimoto.models.errors import ScenarioError  # noqa: E402
@@ -299,8 +300,6 @@ def test_tuning_example_improves_the_return(monkeypatch: pytest.MonkeyPatch) -> 
     of the cost remains)."""
     import sys
 
-    from tests.helpers import ROOT
-
     monkeypatch.syspath_prepend(str(ROOT / "examples"))
     sys.modules.pop("tune_kanayama", None)
     import tune_kanayama  # type: ignore[import-not-found]
@@ -311,6 +310,7 @@ def test_tuning_example_improves_the_return(monkeypatch: pytest.MonkeyPatch) -> 
     assert set(gains) == {"k_x", "k_y", "k_theta"}
 
 
+@COMPILE
 def test_compiled_environment_gives_the_interpreted_episode() -> None:
     """The two pipeline calls of a step compiled (harness/gym/kernels.py; about 40 s of
     compile on a cold cache) give the interpreted episode to 1e-9: the unicycle circle

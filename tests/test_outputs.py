@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.helpers import cli, rrd_verify
+from tests.helpers import COMPILE, cli, rrd_verify
 from unimoto.harness.build import build
 from unimoto.harness.loop import simulate
 from unimoto.harness.output.arrays import load_arrays
@@ -85,7 +85,7 @@ def test_the_plant_simulates_exactly_the_duration(
         )
     )
     setup = build(scn)
-    result = simulate(scn, setup)
+    result = simulate(scn, setup, backend="interpreted")  # the same kernels, no compile
     assert result.status == "ok", result.message
     # To float rounding: far inside one physics step.
     assert abs(setup.plant.time - float(duration)) < 1e-6 * float(timestep)
@@ -238,6 +238,7 @@ def test_a_run_removes_only_its_own_stale_temporary_files(tmp_path: Path) -> Non
 # --- a signal stops a run within a fraction of a second -----------------------------
 
 
+@COMPILE
 @pytest.mark.parametrize("plant", ["model", "mujoco"])
 def test_a_stop_ends_the_slowest_control_step_quickly(tmp_path: Path, plant: str) -> None:
     """1 Hz at 1 ms: 1000 physics steps per control step, the most allowed (no feedback:

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import unimoto
+from tests.helpers import BACKENDS, COMPILE
 from unimoto.harness.build import build
 from unimoto.harness.loop import simulate
 from unimoto.harness.scenario import load_named
@@ -49,6 +50,7 @@ CASES = {
 }
 
 
+@COMPILE
 @pytest.mark.parametrize("name", list(CASES))
 def test_compiled_and_interpreted_runs_are_equal(name: str) -> None:
     c = unimoto.run(name, overrides=CASES[name], backend="compiled")
@@ -76,7 +78,7 @@ class _Wrapped:
         return self.inner.info
 
 
-@pytest.mark.parametrize("backend", ["compiled", "interpreted"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_a_plugin_between_the_stages_gives_the_fused_run(backend: str) -> None:
     scn = load_named("unicycle_hinf_hinfkf", ["duration=3.0"])
     fused = unimoto.run(scn, backend=backend)
