@@ -174,6 +174,9 @@ class _Loop:
         a.x_ref[:], a.u_ref[:] = self.ref.rows(t)
         lead = records.feedforward_lead(ctrl)
         u_ff = a.u_ref if lead == 0.0 else self.ref.rows(t + lead)[1]
+        faulty = perturbations.has_actuator_faults(scn)
+        if faulty:
+            a.u_applied = np.full((self.n_steps + 1, model.m), np.nan)
         self.log = log_of(a, u_ff, records.flat_rows(ctrl, self.ref, t))
         perts = scn.disturbance.perturbations
         seeds = perturbations.streams(scn.seed, len(perts))
@@ -202,6 +205,9 @@ class _Loop:
             rng = np.random.default_rng(seeds[1])
             u_noise = rng.standard_normal((self.n_steps, model.m)) * np.asarray(noise)
         C = np.eye(model.n)[setup.sensors.idx if setup.sensors is not None else []]
+        act_lag, act_gain, act_stuck = perturbations.actuator_faults(
+            scn, input_names=model.input_names, n_steps=self.n_steps, dt=self.dt
+        )
         self.run = stages.Run(
             code=model.code,
             prm=model.prm,
@@ -214,6 +220,11 @@ class _Loop:
             noisy=noise is not None,
             spent=np.zeros(4),
             ts=np.zeros(2, dtype=np.int64),
+            faulty=faulty,
+            act_lag=act_lag,
+            act_gain=act_gain,
+            act_stuck=act_stuck,
+            act_u=np.zeros(model.m),
         )
         self.run.obs_counts[model.n] = model.n
         self.count = 0
@@ -252,6 +263,7 @@ class _Loop:
             P0 = np.eye(model.n) * scn.estimator.initial_std**2
             setup.estimator.reset(x_ref0, P0)
         self.run.u_prev[:] = u0
+        self.run.act_u[:] = u0  # what a stuck actuator holds before its first step
         self.filt = records.filter_record(setup.estimator)
         self.ctrl = records.controller_record(setup.controller, model)
         if setup.estimator is not None and self.filt is None:  # a plugin's: NIS's first prior

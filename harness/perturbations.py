@@ -9,6 +9,8 @@ Everything random is drawn here, before the run, each perturbation from its own 
   [start, start + T).
 - sensor_latency, dropout, outliers: the sensors' record (harness/pipeline/stages.py
   `Sensors`: lag, buf, drop, extra), read by the `measure` kernel.
+- actuator_latency, actuator_stuck, actuator_weak: the run's record (stages.py `Run`:
+  act_lag, act_gain, act_stuck), read by the `advance` kernel (`applied_input`).
 
 `describe` lists them, with their parameters, for the metrics JSON.
 """
@@ -23,6 +25,9 @@ import numpy as np
 from unimoto.harness.pipeline.stages import Sensors
 from unimoto.harness.plants.forces import Forces
 from unimoto.harness.scenario import (
+    ActuatorLatencyConfig,
+    ActuatorStuckConfig,
+    ActuatorWeakConfig,
     DropoutConfig,
     GustConfig,
     OutliersConfig,
@@ -157,3 +162,35 @@ def describe(scn: Scenario) -> list[dict[str, Any]]:
         d["stream"] = BASE_STREAMS + i if isinstance(p, DropoutConfig | OutliersConfig) else None
         out.append(d)
     return out
+
+
+def has_actuator_faults(scn: Scenario) -> bool:
+    """Whether the scenario has an actuator fault."""
+    kinds = ActuatorLatencyConfig | ActuatorStuckConfig | ActuatorWeakConfig
+    return any(isinstance(p, kinds) for p in scn.disturbance.perturbations)
+
+
+def actuator_faults(
+    scn: Scenario, *, input_names: tuple[str, ...], n_steps: int, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(act_lag (m,), act_gain (n_steps x m), act_stuck (n_steps x m)) of the scenario's
+    actuator faults (stages.py `Run`): two latencies on an input add up, two weakenings
+    multiply, and a stuck input ignores its gain while stuck."""
+    m = len(input_names)
+    lag = np.zeros(m, dtype=np.int64)
+    gain = np.ones((n_steps, m))
+    stuck = np.zeros((n_steps, m), dtype=np.bool_)
+    for p in scn.disturbance.perturbations:
+        if not isinstance(p, ActuatorLatencyConfig | ActuatorStuckConfig | ActuatorWeakConfig):
+            continue
+        listed = np.array([p.channels is None or name in p.channels for name in input_names])
+        if isinstance(p, ActuatorLatencyConfig):
+            lag[listed] += _steps(p.delay, dt)
+            continue
+        a = _steps(p.start, dt)
+        b = n_steps if p.duration is None else min(n_steps, a + _steps(p.duration, dt))
+        if isinstance(p, ActuatorStuckConfig):
+            stuck[a:b, listed] = True
+        else:
+            gain[a:b, listed] *= p.gain
+    return lag, gain, stuck

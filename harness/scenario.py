@@ -537,15 +537,60 @@ class OutliersConfig(_SensorFault):
     """In the channel's unit (m, rad, rad/s, m/s)."""
 
 
+class _ActuatorFault(_Strict):
+    channels: list[str] | None = None
+    """The inputs it acts on, by the model's input names (unicycle v, omega; motorcycle
+    v_dot, delta_dot); None: all."""
+
+
+class ActuatorLatencyConfig(_ActuatorFault):
+    """Each listed input reaches the plant delay seconds after it was commanded (before
+    t = delay, the reference's input at t = 0, which the plant starts with)."""
+
+    kind: Literal["actuator_latency"]
+    delay: Num = Field(gt=0.0, le=10.0)
+    """[s]: a whole number of control periods."""
+
+
+class _ActuatorWindow(_ActuatorFault):
+    start: Num = Field(0.0, ge=0.0)
+    """When it starts [s]: a whole number of control periods."""
+    duration: Num | None = Field(None, gt=0.0)
+    """[s]: a whole number of control periods; None: to the end of the run."""
+
+
+class ActuatorStuckConfig(_ActuatorWindow):
+    """Over [start, start + duration) each listed input holds what the actuator applied
+    in the period before start."""
+
+    kind: Literal["actuator_stuck"]
+
+
+class ActuatorWeakConfig(_ActuatorWindow):
+    """Over [start, start + duration) each listed input is applied times gain."""
+
+    kind: Literal["actuator_weak"]
+    gain: Num = Field(ge=0.0, le=10.0)
+    """The factor on the commanded input (0: the actuator is dead, 1: no fault)."""
+
+
 Perturbation = Annotated[
-    PushConfig | GustConfig | SensorLatencyConfig | DropoutConfig | OutliersConfig,
+    PushConfig
+    | GustConfig
+    | SensorLatencyConfig
+    | DropoutConfig
+    | OutliersConfig
+    | ActuatorLatencyConfig
+    | ActuatorStuckConfig
+    | ActuatorWeakConfig,
     Field(discriminator="kind"),
 ]
-PERTURBATION_KINDS = ("push", "gust", "sensor_latency", "dropout", "outliers")
+ACTUATOR_KINDS = ("actuator_latency", "actuator_stuck", "actuator_weak")
+PERTURBATION_KINDS = ("push", "gust", "sensor_latency", "dropout", "outliers", *ACTUATOR_KINDS)
 # The kinds a plant takes: the model plant has no bodies to push.
 PLANT_KINDS = {
     "mujoco": PERTURBATION_KINDS,
-    "model": ("sensor_latency", "dropout", "outliers"),
+    "model": ("sensor_latency", "dropout", "outliers", *ACTUATOR_KINDS),
 }
 
 
@@ -713,6 +758,9 @@ def check_perturbations(scn: Scenario) -> None:
                     f"{key}.start: {p.start:g} s is not before the run's end ({scn.duration:g} s)"
                 )
             continue
+        if isinstance(p, _ActuatorFault):
+            _check_actuator_fault(scn, p, key, period)
+            continue
         if not measured:
             raise ValueError(
                 f"{key}.kind: a {p.kind} acts on the estimator's measured states; this "
@@ -738,6 +786,30 @@ def check_perturbations(scn: Scenario) -> None:
                         f"{key}.windows.{j}.0: {start:g} s is not before the run's end "
                         f"({scn.duration:g} s)"
                     )
+
+
+def _check_actuator_fault(scn: Scenario, p: _ActuatorFault, key: str, period: float) -> None:
+    """ValueError, naming the field, for an actuator fault on an input the vehicle does
+    not have, or whose timing is not whole control periods inside the run."""
+    inputs = INPUT_NAMES[scn.vehicle]
+    for ch in p.channels or []:
+        if ch not in inputs:
+            raise ValueError(
+                f"{key}.channels: {ch!r} is not a {scn.vehicle} input ({', '.join(inputs)})"
+            )
+    if isinstance(p, ActuatorLatencyConfig):
+        n = _steps(p.delay, period, f"{key}.delay", "control periods")
+        if n < 1 or p.delay >= scn.duration - _EXACT:
+            raise ValueError(f"{key}.delay: {p.delay:g} s must lie in [one period, duration)")
+        return
+    assert isinstance(p, _ActuatorWindow)
+    _steps(p.start, period, f"{key}.start", "control periods")
+    if p.duration is not None:
+        _steps(p.duration, period, f"{key}.duration", "control periods")
+    if p.start >= scn.duration - _EXACT:
+        raise ValueError(
+            f"{key}.start: {p.start:g} s is not before the run's end ({scn.duration:g} s)"
+        )
 
 
 def check_sensor_rates(rates: list[float], control_rate_hz: float, duration: float) -> None:

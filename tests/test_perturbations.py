@@ -200,6 +200,10 @@ def test_a_dropout_run_measures_nothing_in_its_window() -> None:
         ("[{kind: dropout, windows: [[0.5, 0.001]]}]", "disturbance.perturbations.0.windows"),
         ("[{kind: outliers, rate: 0.1, size: 1, channels: [v]}]", "perturbations.0.channels"),
         ("[{kind: wind}]", "disturbance.perturbations.0.kind"),
+        ("[{kind: actuator_latency, delay: 0.025}]", "disturbance.perturbations.0.delay"),
+        ("[{kind: actuator_weak, gain: 0.5, channels: [x]}]", "perturbations.0.channels"),
+        ("[{kind: actuator_stuck, start: 50}]", "disturbance.perturbations.0.start"),
+        ("[{kind: actuator_stuck, duration: 0.005}]", "disturbance.perturbations.0.duration"),
     ],
 )
 def test_bad_perturbations_are_refused_naming_the_field(
@@ -291,3 +295,52 @@ def test_the_recording_draws_each_push_as_an_arrow_at_its_body(tmp_path) -> None
     chassis = out.arrays["body_pos"][100:105, 0]
     np.testing.assert_allclose(org, chassis, rtol=0, atol=1e-6)  # float32 in the file
     assert summarize(rrd).rows["/world/forces/p0"] == 6  # five arrows and the clear
+
+
+MODEL_RUN = ["duration=1", "plant.kind=model"]
+
+
+def _faulty(perts: str) -> unimoto.Outcome:
+    return unimoto.run(
+        "unicycle_circle",
+        overrides=[*MODEL_RUN, f"disturbance.perturbations={perts}"],
+        backend="interpreted",
+    )
+
+
+@pytest.mark.parametrize("lag", [1, 3])
+def test_actuator_latency_applies_the_input_of_k_periods_before(lag: int) -> None:
+    """u_applied (what the plant got) is the commanded u shifted by exactly k samples, and
+    the reference's u at t = 0 (the plant's initial input) before the first k."""
+    out = _faulty(f"[{{kind: actuator_latency, delay: {lag / 100}}}]")
+    a = out.arrays
+    np.testing.assert_array_equal(a["u_applied"][lag:-1], a["u"][: -1 - lag])
+    np.testing.assert_array_equal(a["u_applied"][:lag], np.tile(a["u_ref"][0], (lag, 1)))
+    assert np.all(np.isnan(a["u_applied"][-1]))  # the last sample applies nothing
+    base = unimoto.run("unicycle_circle", overrides=MODEL_RUN, backend="interpreted")
+    assert not np.array_equal(a["x"], base.arrays["x"])
+
+
+def test_weak_and_stuck_actuators_act_over_their_windows_only() -> None:
+    """omega at half strength over [0.2, 0.5) s, v stuck from 0.6 s to the end: exactly
+    those samples differ from the command, and the stuck v holds what it applied at 0.59 s."""
+    a = _faulty(
+        "[{kind: actuator_weak, gain: 0.5, start: 0.2, duration: 0.3, channels: [omega]},"
+        " {kind: actuator_stuck, start: 0.6, channels: [v]}]"
+    ).arrays
+    ua, u = a["u_applied"][:-1], a["u"][:-1]
+    np.testing.assert_array_equal(ua[20:50, 1], 0.5 * u[20:50, 1])
+    np.testing.assert_array_equal(ua[:20, 1], u[:20, 1])
+    np.testing.assert_array_equal(ua[50:, 1], u[50:, 1])
+    np.testing.assert_array_equal(ua[:60, 0], u[:60, 0])
+    np.testing.assert_array_equal(ua[60:, 0], u[59, 0])
+    assert np.any(u[60:, 0] != u[59, 0])  # the command moved; the actuator did not
+
+
+def test_a_neutral_actuator_fault_changes_no_bit() -> None:
+    """gain 1 over the whole run takes the faulty path (applied_input) and gives the plain
+    run's states bit for bit: the path adds no arithmetic of its own."""
+    a = _faulty("[{kind: actuator_weak, gain: 1.0}]").arrays
+    base = unimoto.run("unicycle_circle", overrides=MODEL_RUN, backend="interpreted").arrays
+    np.testing.assert_array_equal(a["x"], base["x"])
+    np.testing.assert_array_equal(a["u_applied"][:-1], base["u"][:-1])

@@ -69,6 +69,9 @@ class RunArrays:
     d_wrench: (N x 6) the injected disturbance d(t): the mean force [N] and torque [N m]
       (world frame) that the scenario's pushes and gusts applied over step k's period,
       summed over them (the last row 0); None without a push or gust.
+    u_applied: (N x m) what the actuators applied at each step under the scenario's
+      actuator faults (latency, stuck, weakened: harness/perturbations.py), before the
+      input noise; nan at the last sample; None without an actuator fault.
     """
 
     state_names: tuple[str, ...]
@@ -103,6 +106,7 @@ class RunArrays:
     ctrl_L: FloatArray | None = None
     at_limit: np.ndarray | None = None
     d_wrench: FloatArray | None = None
+    u_applied: FloatArray | None = None
 
     @staticmethod
     def allocate(
@@ -212,6 +216,7 @@ _ARRAY_FIELDS = (
 # attenuation checks.
 _CHECK_SERIES = (
     "P_hat", "x_prior", "P_prior", "z_meas", "P_ctrl", "A_lin", "B_lin", "at_limit", "d_wrench",
+    "u_applied",
 )  # fmt: skip
 _CHECK_STATIC = ("meas_std", "ctrl_Q", "ctrl_L")
 # The .npz key prefix of a diagnostic series ("diag__controller.e_x").

@@ -46,6 +46,7 @@ class Log(NamedTuple):
     at_limit: np.ndarray
     body_pos: FloatArray
     body_quat: FloatArray
+    u_applied: FloatArray
 
 
 def _or_empty(a: np.ndarray | None, ndim: int, dtype: type = np.float64) -> np.ndarray:
@@ -79,4 +80,5 @@ def log_of(a: RunArrays, u_ff: FloatArray, flat: FloatArray) -> Log:
         at_limit=_or_empty(a.at_limit, 2, np.bool_),
         body_pos=_or_empty(a.body_pos, 3),
         body_quat=_or_empty(a.body_quat, 3),
+        u_applied=_or_empty(a.u_applied, 2),
     )
