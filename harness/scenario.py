@@ -772,9 +772,7 @@ def check_perturbations(scn: Scenario) -> None:
                     f"{key}.channels: {ch!r} is not a measured state ({', '.join(measured)})"
                 )
         if isinstance(p, SensorLatencyConfig):
-            n = _steps(p.delay, period, f"{key}.delay", "control periods")
-            if n < 1 or p.delay >= scn.duration - _EXACT:
-                raise ValueError(f"{key}.delay: {p.delay:g} s must lie in [one period, duration)")
+            _check_delay(p.delay, period, f"{key}.delay", scn.duration)
         if isinstance(p, DropoutConfig):
             for j, (start, length) in enumerate(p.windows):
                 _steps(start, period, f"{key}.windows.{j}.0", "control periods")
@@ -788,6 +786,14 @@ def check_perturbations(scn: Scenario) -> None:
                     )
 
 
+def _check_delay(delay: float, period: float, key: str, duration: float) -> None:
+    """ValueError unless a latency is a whole number of control periods, at least one,
+    shorter than the run."""
+    n = _steps(delay, period, key, "control periods")
+    if n < 1 or delay >= duration - _EXACT:
+        raise ValueError(f"{key}: {delay:g} s must lie in [one period, duration)")
+
+
 def _check_actuator_fault(scn: Scenario, p: _ActuatorFault, key: str, period: float) -> None:
     """ValueError, naming the field, for an actuator fault on an input the vehicle does
     not have, or whose timing is not whole control periods inside the run."""
@@ -798,9 +804,7 @@ def _check_actuator_fault(scn: Scenario, p: _ActuatorFault, key: str, period: fl
                 f"{key}.channels: {ch!r} is not a {scn.vehicle} input ({', '.join(inputs)})"
             )
     if isinstance(p, ActuatorLatencyConfig):
-        n = _steps(p.delay, period, f"{key}.delay", "control periods")
-        if n < 1 or p.delay >= scn.duration - _EXACT:
-            raise ValueError(f"{key}.delay: {p.delay:g} s must lie in [one period, duration)")
+        _check_delay(p.delay, period, f"{key}.delay", scn.duration)
         return
     assert isinstance(p, _ActuatorWindow)
     _steps(p.start, period, f"{key}.start", "control periods")
