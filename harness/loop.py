@@ -195,7 +195,8 @@ class _Loop:
             if perturbations.has_forces(scn):
                 a.d_wrench = np.zeros((self.n_steps + 1, 6))
             self.forces = perturbations.forces_record(
-                perts, xfrc=plant.record.forces.xfrc, body_names=plant.body_names,  # type: ignore[attr-defined]
+                perts, seeds[perturbations.BASE_STREAMS :],
+                xfrc=plant.record.forces.xfrc, body_names=plant.body_names,  # type: ignore[attr-defined]
                 timestep=scn.plant.timestep, per_period=per_period, n_steps=self.n_steps,
                 applied=a.d_wrench if a.d_wrench is not None else np.zeros((0, 6)),
             )  # fmt: skip

@@ -6,7 +6,8 @@ Everything random is drawn here, before the run, each perturbation from its own 
 - push / gust: a `Forces` record (harness/plants/forces.py) installed in the MuJoCo
   plant's record; its advance kernel sets xfrc_applied before every physics step. A push
   of impulse J over T seconds is the force F = J / T over the T / h physics steps of
-  [start, start + T).
+  [start, start + T); a gust is its wrench times its profile at each physics step
+  (`gust_profile`: 1, a sine, or seeded band-limited random wind).
 - sensor_latency, dropout, outliers: the sensors' record (harness/pipeline/stages.py
   `Sensors`: lag, buf, drop, extra), read by the `measure` kernel.
 - actuator_latency, actuator_stuck, actuator_weak: the run's record (stages.py `Run`:
@@ -17,6 +18,7 @@ Everything random is drawn here, before the run, each perturbation from its own 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -36,6 +38,7 @@ from unimoto.harness.scenario import (
     Scenario,
     SensorLatencyConfig,
 )
+from unimoto.models.base import FloatArray
 
 # The scenario's own streams: sensor noise, input noise, odometry noise (harness/loop.py).
 BASE_STREAMS = 3
@@ -55,8 +58,28 @@ def _steps(seconds: float, period: float) -> int:
     return int(round(seconds / period))
 
 
+def gust_profile(p: GustConfig, n: int, h: float, seq: np.random.SeedSequence) -> FloatArray:
+    """g at the n physics steps of a gust's window, step h [s] (GustConfig's text): 1, a
+    sine, or the random wind y_{i+1} = a y_i + sqrt(1 - a^2) w_i, a = exp(-2 pi f h), from
+    y_0 and w_i standard normal drawn from the gust's own stream (unit variance at every
+    step)."""
+    if p.shape == "step":
+        return np.ones(n)
+    if p.shape == "sine":
+        return np.sin(2.0 * np.pi * p.frequency * h * np.arange(n))
+    w = np.random.default_rng(seq).standard_normal(n)
+    a = math.exp(-2.0 * math.pi * p.frequency * h)
+    b = math.sqrt(1.0 - a * a)
+    y = np.empty(n)
+    y[0] = w[0]
+    for i in range(1, n):
+        y[i] = a * y[i - 1] + b * w[i]
+    return y
+
+
 def forces_record(
     perts: Sequence[Perturbation],
+    seeds: Sequence[np.random.SeedSequence],
     *,
     xfrc: np.ndarray,
     body_names: tuple[str, ...],
@@ -67,13 +90,14 @@ def forces_record(
 ) -> Forces:
     """The Forces of the pushes and gusts among perts.
 
+    seeds: the perturbations' own streams (one each, `streams(...)[BASE_STREAMS:]`);
     xfrc (nbody x 6): the plant's MjData.xfrc_applied; body_names: its bodies 1..nbody-1;
     timestep: its physics step h [s]; per_period: physics steps a control period;
     applied (N x 6): where the mean wrench of each period goes (zeroed here).
     """
-    body, start, stop, wrench = [], [], [], []
+    body, start, stop, wrench, scales = [], [], [], [], []
     end = n_steps * per_period
-    for p in perts:
+    for p, seq in zip(perts, seeds, strict=True):
         if isinstance(p, PushConfig):
             T = p.duration
             # F = J / T, tau = L / T over T / h steps: sum_i h F = J.
@@ -85,18 +109,27 @@ def forces_record(
         else:
             continue
         i0 = _steps(p.start, timestep)
+        i1 = end if length is None else min(end, i0 + length)
         body.append(body_names.index(p.body) + 1)  # MuJoCo's body id (0 is the world)
         start.append(i0)
-        stop.append(end if length is None else min(end, i0 + length))
+        stop.append(i1)
         wrench.append(w.astype(np.float64))
+        n = max(i1 - i0, 0)
+        scales.append(
+            gust_profile(p, n, timestep, seq) if isinstance(p, GustConfig) else np.ones(n)
+        )
     applied[:] = 0.0
     i64 = np.int64
+    scale = np.zeros((len(scales), max((len(g) for g in scales), default=1) or 1))
+    for j, g in enumerate(scales):
+        scale[j, : len(g)] = g
     return Forces(
         xfrc=xfrc,
         body=np.array(body, dtype=i64),
         start=np.array(start, dtype=i64),
         stop=np.array(stop, dtype=i64),
         wrench=np.array(wrench, dtype=np.float64).reshape(len(wrench), 6),
+        scale=scale,
         step=np.zeros(1, dtype=i64),
         per_period=per_period,
         applied=applied,
@@ -159,7 +192,10 @@ def describe(scn: Scenario) -> list[dict[str, Any]]:
     out = []
     for i, p in enumerate(scn.disturbance.perturbations):
         d = p.model_dump()
-        d["stream"] = BASE_STREAMS + i if isinstance(p, DropoutConfig | OutliersConfig) else None
+        random = isinstance(p, DropoutConfig | OutliersConfig) or (
+            isinstance(p, GustConfig) and p.shape == "random"
+        )
+        d["stream"] = BASE_STREAMS + i if random else None
         out.append(d)
     return out
 

@@ -492,7 +492,11 @@ class PushConfig(_BodyForce):
 
 
 class GustConfig(_BodyForce):
-    """A step of force and torque over [start, start + duration) (to the end: no duration)."""
+    """Wind over [start, start + duration) (to the end: no duration): (force, torque)
+    times a profile g(t): shape step, g = 1; sine, g = sin(2 pi frequency (t - start));
+    random, band-limited seeded noise, g a first-order low-pass of white noise with
+    cutoff `frequency`, unit variance from its first step (its own stream), so that
+    (force, torque) is the wind's standard deviation."""
 
     kind: Literal["gust"]
     force: Wrench3 = (0.0, 0.0, 0.0)
@@ -501,6 +505,9 @@ class GustConfig(_BodyForce):
     """[N m], world frame."""
     duration: Num | None = Field(None, gt=0.0)
     """[s]: a whole number of physics steps; None: to the end of the run."""
+    shape: Literal["step", "sine", "random"] = "step"
+    frequency: Num = Field(1.0, gt=0.0, le=100.0)
+    """[Hz]: the sine's frequency, or the random wind's cutoff (sine and random only)."""
 
 
 class _SensorFault(_Strict):

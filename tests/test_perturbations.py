@@ -54,6 +54,7 @@ def test_push_changes_a_free_bodys_momentum_by_its_impulse() -> None:
     # The box stands in for wheel_left (body 1 of this model: its name list is the box's).
     fr = perturbations.forces_record(
         scn.disturbance.perturbations,
+        perturbations.streams(0, 1)[perturbations.BASE_STREAMS :],
         xfrc=d.xfrc_applied,
         body_names=("wheel_left",),
         timestep=0.001,
@@ -344,3 +345,73 @@ def test_a_neutral_actuator_fault_changes_no_bit() -> None:
     base = unimoto.run("unicycle_circle", overrides=MODEL_RUN, backend="interpreted").arrays
     np.testing.assert_array_equal(a["x"], base["x"])
     np.testing.assert_array_equal(a["u_applied"][:-1], base["u"][:-1])
+
+
+def _free_box_gust(gust: str, seed: int = 0, steps: int = 4000) -> tuple[np.ndarray, object]:
+    """The free box of FREE_BODY under one gust (as wheel_left) for `steps` physics steps:
+    its momentum change and the Forces record."""
+    m = mujoco.MjModel.from_xml_string(FREE_BODY)
+    d = mujoco.MjData(m)
+    scn = load_named("unicycle_circle", [f"seed={seed}", f"disturbance.perturbations=[{gust}]"])
+    fr = perturbations.forces_record(
+        scn.disturbance.perturbations,
+        perturbations.streams(seed, 1)[perturbations.BASE_STREAMS :],
+        xfrc=d.xfrc_applied, body_names=("wheel_left",), timestep=0.001, per_period=10,
+        n_steps=steps // 10, applied=np.zeros((steps // 10 + 1, 6)),
+    )  # fmt: skip
+    p0 = float(m.body_mass[1]) * d.qvel[:3].copy()
+    for _ in range(steps):
+        apply_forces(fr)
+        mujoco.mj_step(m, d)
+    return float(m.body_mass[1]) * d.qvel[:3] - p0, fr
+
+
+def test_a_sine_gust_of_whole_periods_delivers_no_net_impulse() -> None:
+    """F sin(2 pi f t) over 4 whole periods of 2 Hz: the momentum change is the sum of
+    h F sin(2 pi f i h), zero to rounding, while the force reached its amplitude."""
+    dp, fr = _free_box_gust(
+        "{kind: gust, body: wheel_left, force: [0, 8, 0], start: 1.0, duration: 2.0,"
+        " shape: sine, frequency: 2.0}"
+    )
+    assert np.max(np.abs(dp)) < 1e-9
+    assert np.max(fr.scale) == pytest.approx(1.0, abs=1e-4)
+    # d(t) of the first period after the start: the mean of 8 sin over its 10 steps.
+    i = np.arange(10) * 0.001
+    assert fr.applied[100, 1] == pytest.approx(np.mean(8.0 * np.sin(2 * np.pi * 2.0 * i)))
+
+
+def test_a_random_gust_is_seeded_band_limited_and_its_own_stream() -> None:
+    """The random wind: the same for a seed, another for another seed; unit variance and
+    the low-pass's lag-1 correlation a = exp(-2 pi f h); and it draws from its own stream:
+    a dropout before it in the list loses the same samples with or without it."""
+    gust = (
+        "{kind: gust, body: wheel_left, force: [0, 5, 0], start: 0.0, shape: random,"
+        " frequency: 1.0}"
+    )
+    dp1, fr1 = _free_box_gust(gust, seed=4, steps=40000)
+    dp2, fr2 = _free_box_gust(gust, seed=4, steps=40000)
+    _, fr3 = _free_box_gust(gust, seed=5, steps=40000)
+    np.testing.assert_array_equal(fr1.scale, fr2.scale)
+    np.testing.assert_array_equal(dp1, dp2)
+    assert not np.array_equal(fr1.scale, fr3.scale)
+    g = fr1.scale[0]
+    a = np.exp(-2 * np.pi * 1.0 * 0.001)
+    assert np.corrcoef(g[:-1], g[1:])[0, 1] == pytest.approx(a, abs=1e-3)
+    assert np.std(g) == pytest.approx(
+        1.0, rel=0.25
+    )  # 40 s of a 1 Hz process: ~40 correlation times
+    drop = "{kind: dropout, probability: 0.2}"
+    est = "estimator={kind: ekf, measure: [x, y], noise_std: [0.01, 0.01]}"
+    runs = [
+        _Loop(scn, build(scn), "interpreted", None)
+        for scn in (
+            load_named(
+                "unicycle_circle", ["duration=1", est, f"disturbance.perturbations=[{drop}]"]
+            ),
+            load_named(
+                "unicycle_circle",
+                ["duration=1", est, f"disturbance.perturbations=[{drop}, {gust}]"],
+            ),
+        )
+    ]
+    np.testing.assert_array_equal(runs[0].sensors.drop, runs[1].sensors.drop)

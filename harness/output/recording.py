@@ -330,7 +330,8 @@ def _log_vehicle_marker(rec: rr.RecordingStream, arrays: RunArrays) -> None:
 
 def _log_forces(rec: rr.RecordingStream, arrays: RunArrays, perturbations: Any) -> None:
     """Each push and gust of the metrics' `perturbations` as an arrow at its body's centre
-    while it acts (world frame; 1 m long for the run's largest force), cleared when it
+    while it acts (world frame; 1 m long for the run's largest force; a sine or random
+    gust at its amplitude, whose value over time is the .npz's d_wrench), cleared when it
     ends: /world/forces/p<i>, i its index in the list."""
     if arrays.d_wrench is None or arrays.body_pos is None or not isinstance(perturbations, list):
         return
@@ -348,7 +349,7 @@ def _log_forces(rec: rr.RecordingStream, arrays: RunArrays, perturbations: Any) 
         if p["kind"] == "push" and duration:
             force = np.asarray(p["impulse"], dtype=np.float64) / float(duration)
         else:
-            force = np.asarray(p["force"], dtype=np.float64)
+            force = np.asarray(p["force"], dtype=np.float64)  # a sine or random gust: its amplitude
         stop = start + float(duration) if duration is not None else float(t[-1]) + dt
         k = np.flatnonzero((t >= start - 1e-9) & (t < stop - 1e-9))
         if len(k) and np.any(force != 0.0):

@@ -29,7 +29,9 @@ class Forces(NamedTuple):
 
     xfrc (nbody x 6): a view of MjData.xfrc_applied; body (k,): the body each wrench acts
     on; start, stop (k,): the physics steps [start, stop) it acts over; wrench (k x 6):
-    (F [N], tau [N m]) in the world frame at the body's centre of mass; step (1,): the
+    (F [N], tau [N m]) in the world frame at the body's centre of mass; scale (k x L): the
+    factor on wrench j at physics step start[j] + l (1 for a push or a step gust; a sine
+    or a seeded random profile otherwise; L the longest window); step (1,): the
     physics steps taken since the run's start; per_period: physics steps a control period;
     applied (N x 6): the mean wrench of each control period (d(t) of the recording).
     """
@@ -39,6 +41,7 @@ class Forces(NamedTuple):
     start: np.ndarray
     stop: np.ndarray
     wrench: FloatArray
+    scale: FloatArray
     step: np.ndarray
     per_period: int
     applied: FloatArray
@@ -47,8 +50,8 @@ class Forces(NamedTuple):
 def no_forces(xfrc: FloatArray) -> Forces:
     """A Forces record with no perturbation (the plant's own until a run installs one)."""
     i64 = np.zeros(0, dtype=np.int64)
-    return Forces(xfrc, i64, i64, i64, np.zeros((0, 6)), np.zeros(1, dtype=np.int64), 1,
-                  np.zeros((0, 6)))  # fmt: skip
+    return Forces(xfrc, i64, i64, i64, np.zeros((0, 6)), np.zeros((0, 1)),
+                  np.zeros(1, dtype=np.int64), 1, np.zeros((0, 6)))  # fmt: skip
 
 
 @kernel
@@ -68,8 +71,10 @@ def apply_forces(fr: Forces) -> None:
     k = i // fr.per_period
     for j in range(n):
         if fr.start[j] <= i < fr.stop[j]:
+            g = fr.scale[j, i - fr.start[j]]
             for c in range(6):
-                fr.xfrc[fr.body[j], c] += fr.wrench[j, c]
+                w = fr.wrench[j, c] * g
+                fr.xfrc[fr.body[j], c] += w
                 if k < fr.applied.shape[0]:
-                    fr.applied[k, c] += fr.wrench[j, c] / fr.per_period
+                    fr.applied[k, c] += w / fr.per_period
     fr.step[0] = i + 1
