@@ -171,6 +171,7 @@ def cmd_margin(args: argparse.Namespace) -> int:
             args.scenario, args.vary, lo, hi,
             seeds=[scn.seed + i for i in range(args.seeds)], tol=args.tol, ceilings=ceilings,
             overrides=args.set, jobs=args.jobs, backend=args.backend, stop=stop,
+            pool=args.pool, address=args.address,
         )  # fmt: skip
     text = margin.table(m)
     print(text)
@@ -374,6 +375,13 @@ def make_parser() -> argparse.ArgumentParser:
     )
     mg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=_SET_HELP)
     mg.add_argument("--jobs", type=_jobs, default=1, help="parallel worker processes (default 1)")
+    mg.add_argument(
+        "--pool",
+        choices=["local", "ray"],
+        default="local",
+        help="a probe's seeds on local processes, or as Ray tasks (the ray extra)",
+    )
+    mg.add_argument("--address", default=None, help="Ray cluster address (default: local Ray)")
     mg.add_argument("--out", default="runs/margin", help="output directory (default runs/margin/)")
     _backend_option(mg)
     mg.set_defaults(func=cmd_margin)

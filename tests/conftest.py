@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -31,3 +32,22 @@ def pytest_sessionstart(session: pytest.Session) -> None:
             "`python -m pip install -e '.[test]' -C editable_mode=strict` again",
             returncode=4,
         )
+
+
+@pytest.fixture
+def quiet_ray(monkeypatch: pytest.MonkeyPatch) -> Any:
+    ray = pytest.importorskip("ray", reason="the Ray backend needs the extra unimoto[ray]")
+    # Read by the raylet and workers the sweep starts: no usage report (no network here),
+    # no uv probing, no Docker CPU warning.
+    for var, val in {
+        "RAY_USAGE_STATS_ENABLED": "0",
+        "RAY_ENABLE_UV_RUN_RUNTIME_ENV": "0",
+        "RAY_DISABLE_DOCKER_CPU_WARNING": "1",
+        "RAY_DEDUP_LOGS": "0",
+    }.items():
+        monkeypatch.setenv(var, val)
+    if ray.is_initialized():
+        ray.shutdown()
+    yield ray
+    if ray.is_initialized():  # the sweep shuts its own Ray down; make sure of it
+        ray.shutdown()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -46,3 +47,15 @@ def test_margin_cli_writes_its_table(tmp_path: Path, capsys: pytest.CaptureFixtu
     data = json.loads(js.read_text())
     assert data["margin"] == 2.0 and data["above"] is None
     assert [p["value"] for p in data["probes"]] == [1.0, 2.0]
+
+
+def test_margin_on_ray_gives_the_local_table(quiet_ray: Any) -> None:
+    """The same bisection with a probe's two seeds as Ray tasks and on two local processes:
+    the same probes, statuses and late RMSEs, the same bracket; the Ray it started is shut
+    down."""
+    kw = dict(seeds=[0, 1], tol=0.5, overrides=CHEAP, backend="interpreted", jobs=2)
+    local = find_margin("unicycle_push", KEY, 1.0, 20.0, **kw)  # type: ignore[arg-type]
+    ray_m = find_margin("unicycle_push", KEY, 1.0, 20.0, pool="ray", **kw)  # type: ignore[arg-type]
+    assert not quiet_ray.is_initialized()
+    assert as_json(ray_m) == as_json(local)
+    assert len(local.probes) >= 2

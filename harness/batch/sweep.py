@@ -50,7 +50,13 @@ from unimoto.harness.batch.grid import (
     yaml_text,
 )
 from unimoto.harness.batch.sweep_file import SweepFile, read_sweep_file
-from unimoto.harness.batch.workers import run_all, stop_on_signals, worker_count, worker_plants
+from unimoto.harness.batch.workers import (
+    ray_map,
+    run_all,
+    stop_on_signals,
+    worker_count,
+    worker_plants,
+)
 from unimoto.harness.loop import StopFlag
 from unimoto.harness.output.atomic import write_text_atomic
 from unimoto.harness.plants.cache import PlantCache
@@ -234,46 +240,14 @@ def _run_ray(
     bar: Any,
     backend: str,
 ) -> list[dict[str, Any] | None]:
-    try:
-        import ray
-    except ImportError:
-        raise ScenarioError(
-            "--pool ray: Ray is not installed (pip install 'unimoto[ray]')"
-        ) from None
-    started = False
-    if not ray.is_initialized():
-        import logging
-
-        if address:
-            ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
-        else:
-            ray.init(
-                num_cpus=max(1, n),
-                include_dashboard=False,
-                log_to_driver=False,
-                logging_level=logging.WARNING,
-            )
-        started = True
-    try:
-        task = ray.remote(num_cpus=1)(run_job)
-        source = str(sweep_file.path)
-        refs = [task.remote(sweep_file.raw, source, j.overrides, out_dir, backend) for j in jobs]
-        index = {r: i for i, r in enumerate(refs)}
-        results: list[dict[str, Any] | None] = [None] * len(jobs)
-        pending = list(refs)
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            for r in done:
-                try:
-                    results[index[r]] = ray.get(r)
-                except Exception as exc:  # the task's worker died
-                    results[index[r]] = {"status": "error", "message": _died(exc), FAULT: True}
-                if bar is not None:
-                    bar.update(1)
-        return results
-    finally:
-        if started:
-            ray.shutdown()
+    source = str(sweep_file.path)
+    calls = [(sweep_file.raw, source, j.overrides, out_dir, backend) for j in jobs]
+    done = (lambda: bar.update(1)) if bar is not None else None
+    results = ray_map(run_job, calls, workers=n, address=address, done=done)
+    return [
+        {"status": "error", "message": _died(r), FAULT: True} if isinstance(r, Exception) else r
+        for r in results
+    ]
 
 
 def sweep(

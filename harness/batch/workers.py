@@ -32,6 +32,7 @@ from typing import Any
 
 from unimoto.harness.loop import StopFlag
 from unimoto.harness.plants.cache import PlantCache
+from unimoto.models.errors import ScenarioError
 
 PRELOAD = (
     "unimoto.harness.run",
@@ -178,3 +179,55 @@ def end_workers(pool: ProcessPoolExecutor, signum: int) -> None:
     for p in left.values():  # stuck (in native code, a compile): no file of its run is whole
         p.kill()
     wait_ready([p.sentinel for p in left.values()], 5.0)
+
+
+def ray_map(
+    task: Callable[..., Any],
+    calls: Sequence[tuple[Any, ...]],
+    *,
+    workers: int,
+    address: str | None,
+    done: Callable[[], None] | None = None,
+) -> list[Any]:
+    """`task(*call)` for each call as a Ray task (one CPU each), on the cluster at `address`
+    or on a local Ray of `workers` CPUs started (and shut down) here; the results in call
+    order, a task whose worker died as its exception. ScenarioError (one line) without Ray."""
+    try:
+        import ray
+    except ImportError:
+        raise ScenarioError(
+            "--pool ray: Ray is not installed (pip install 'unimoto[ray]')"
+        ) from None
+    started = False
+    if not ray.is_initialized():
+        import logging
+
+        if address:
+            ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
+        else:
+            ray.init(
+                num_cpus=max(1, workers),
+                include_dashboard=False,
+                log_to_driver=False,
+                logging_level=logging.WARNING,
+            )
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1)(task)
+        refs = [remote.remote(*args) for args in calls]
+        index = {r: i for i, r in enumerate(refs)}
+        results: list[Any] = [None] * len(calls)
+        pending = list(refs)
+        while pending:
+            finished, pending = ray.wait(pending, num_returns=1)
+            for r in finished:
+                try:
+                    results[index[r]] = ray.get(r)
+                except Exception as exc:  # noqa: BLE001  (the task's worker died)
+                    results[index[r]] = exc
+                if done is not None:
+                    done()
+        return results
+    finally:
+        if started:
+            ray.shutdown()
