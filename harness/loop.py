@@ -174,8 +174,7 @@ class _Loop:
         a.x_ref[:], a.u_ref[:] = self.ref.rows(t)
         lead = records.feedforward_lead(ctrl)
         u_ff = a.u_ref if lead == 0.0 else self.ref.rows(t + lead)[1]
-        faulty = perturbations.has_actuator_faults(scn)
-        if faulty:
+        if perturbations.has_actuator_faults(scn):
             a.u_applied = np.full((self.n_steps + 1, model.m), np.nan)
         self.log = log_of(a, u_ff, records.flat_rows(ctrl, self.ref, t))
         perts = scn.disturbance.perturbations
@@ -221,7 +220,6 @@ class _Loop:
             noisy=noise is not None,
             spent=np.zeros(4),
             ts=np.zeros(2, dtype=np.int64),
-            faulty=faulty,
             act_lag=act_lag,
             act_gain=act_gain,
             act_stuck=act_stuck,

@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from scipy.signal import lfilter
 
 from unimoto.harness.pipeline.stages import Sensors
 from unimoto.harness.plants.forces import Forces
@@ -68,13 +69,12 @@ def gust_profile(p: GustConfig, n: int, h: float, seq: np.random.SeedSequence) -
     if p.shape == "sine":
         return np.sin(2.0 * np.pi * p.frequency * h * np.arange(n))
     w = np.random.default_rng(seq).standard_normal(n)
+    if n == 0:
+        return w
     a = math.exp(-2.0 * math.pi * p.frequency * h)
     b = math.sqrt(1.0 - a * a)
-    y = np.empty(n)
-    y[0] = w[0]
-    for i in range(1, n):
-        y[i] = a * y[i - 1] + b * w[i]
-    return y
+    rest = lfilter([b], [1.0, -a], w[1:], zi=[a * w[0]])[0]
+    return np.concatenate([w[:1], rest])
 
 
 def forces_record(

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from unimoto.harness.batch.workers import ray_map, run_all, worker_count, worker_plants
+from unimoto.harness.batch.workers import died, ray_map, run_all, worker_count, worker_plants
 from unimoto.harness.loop import StopFlag
 from unimoto.harness.plants.cache import PlantCache
 from unimoto.models.errors import ScenarioError
@@ -87,11 +87,6 @@ def margin_job(
     return {"status": out.metrics["status"], "late_rmse": out.metrics.get("late_rmse", {})}
 
 
-def _died(exc: Exception) -> dict[str, Any]:
-    """The result of a probe's run whose Ray worker died."""
-    return {"status": "error", "message": f"worker failed: {type(exc).__name__}: {exc}"[:200]}
-
-
 def _survives(result: dict[str, Any], ceilings: dict[str, float]) -> bool:
     if result is None or not isinstance(result, dict) or result.get("status") != "ok":
         return False
@@ -130,10 +125,14 @@ def find_margin(
         if v in known:
             return known[v]
         calls = [(source, (*overrides, f"{key}={v!r}", f"seed={s}"), backend) for s in seeds]
+        results: list[Any]
         if pool == "ray":
             n = worker_count(jobs, len(calls))
             got = ray_map(margin_job, calls, workers=n, address=address)
-            results = [_died(r) if isinstance(r, Exception) else r for r in got]
+            results = [
+                {"status": "error", "message": died(r)} if isinstance(r, Exception) else r
+                for r in got
+            ]
         else:
             results = run_all(margin_job, calls, jobs=jobs, stop=stop)
         errors = [r for r in results if isinstance(r, dict) and r.get("status") == "error"]

@@ -51,6 +51,7 @@ from unimoto.harness.batch.grid import (
 )
 from unimoto.harness.batch.sweep_file import SweepFile, read_sweep_file
 from unimoto.harness.batch.workers import (
+    died,
     ray_map,
     run_all,
     stop_on_signals,
@@ -217,7 +218,7 @@ def _run_local(
     done = (lambda: bar.update(1)) if bar is not None else None
     results = run_all(run_job, calls, jobs=n, stop=stop, done=done)
     return [
-        {"status": "error", "message": _died(r), FAULT: True} if isinstance(r, BaseException) else r
+        {"status": "error", "message": died(r), FAULT: True} if isinstance(r, BaseException) else r
         for r in results
     ]
 
@@ -225,10 +226,6 @@ def _run_local(
 def plural(n: int, word: str, words: str | None = None) -> str:
     """'1 run', '6 runs'."""
     return f"{n} {word if n == 1 else words or word + 's'}"
-
-
-def _died(exc: BaseException) -> str:
-    return f"worker failed: {type(exc).__name__}: {exc}".splitlines()[0][:200]
 
 
 def _run_ray(
@@ -245,7 +242,7 @@ def _run_ray(
     done = (lambda: bar.update(1)) if bar is not None else None
     results = ray_map(run_job, calls, workers=n, address=address, done=done)
     return [
-        {"status": "error", "message": _died(r), FAULT: True} if isinstance(r, Exception) else r
+        {"status": "error", "message": died(r), FAULT: True} if isinstance(r, Exception) else r
         for r in results
     ]
 

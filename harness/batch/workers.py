@@ -181,6 +181,11 @@ def end_workers(pool: ProcessPoolExecutor, signum: int) -> None:
     wait_ready([p.sentinel for p in left.values()], 5.0)
 
 
+def died(exc: BaseException) -> str:
+    """One line for a run whose worker died (a crash in native code, a lost Ray task)."""
+    return f"worker failed: {type(exc).__name__}: {exc}".splitlines()[0][:200]
+
+
 def ray_map(
     task: Callable[..., Any],
     calls: Sequence[tuple[Any, ...]],

@@ -43,7 +43,7 @@ import gymnasium
 import numpy as np
 
 from unimoto.harness.build import Setup, build
-from unimoto.harness.gym.kernels import GIVEN, OBSERVED
+from unimoto.harness.gym.kernels import GIVEN, OBSERVATION, OBSERVED
 from unimoto.harness.gym.reward import Eq715Reward, Transition
 from unimoto.harness.gym.spaces import (
     OBSERVATION_MODES,
@@ -67,10 +67,9 @@ from unimoto.harness.scenario import Scenario, load_named, one_line, validate_ov
 from unimoto.models.base import FloatArray
 from unimoto.models.belief import Belief
 from unimoto.models.errors import EstimatorError, ScenarioError, UnimotoError
-from unimoto.models.kernel import Backend, entry
+from unimoto.models.kernel import Backend
 
 _SENSED = True  # `_sense`'s belief on the kernel path (the filter's is in its record)
-STAGE_CHANNELS = entry(stages.channels)
 
 # Statuses that end an episode as `terminated` (the MDP's own end, not the time limit).
 TERMINAL = ("fell", "diverged", "infeasible", "plugin_error")
@@ -252,10 +251,8 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
         except RUN_FAILURES as exc:
             sensed = failure_of(exc, loop.count and float(loop.arrays.t[loop.count - 1]))
         if loop.count == k + 2:  # the state the input led to was sampled
-            if self._eq715 is not None and self._fast is not None:  # the kernel's cost
+            if self._eq715 is not None:  # the observation kernel's cost
                 reward = -0.5 * loop.dt * self._cost
-            elif self._eq715 is not None:
-                reward = self._eq715.of(self._e, u, loop.arrays.u_ref[k], loop.dt)
             else:
                 reward = float(self.reward_fn(self._transition(k, u)))
         terminated = isinstance(sensed, Failure)
@@ -301,17 +298,11 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
         stage = self._stage
         assert stage is not None
         sensed = loop.sense(k, stage)
-        self._fresh[:] = 0.0
-        a = loop.arrays
-        n = self.model.n
-        self._state[:n], self._state[n : 2 * n] = a.x[k], a.x_ref[k]
-        self._e[:] = self.model.error(a.x[k], a.x_ref[k])
         if isinstance(sensed, Belief):
             self._belief = sensed
-            if len(self._z):
-                STAGE_CHANNELS.run(self.backend)(
-                    k, loop.sensors, loop.log.x[k], self._z, self._fresh
-                )
+        self._cost = OBSERVATION.run(self.backend)(
+            k, isinstance(sensed, Belief), loop.sensors, loop.log, loop.run, *self._out
+        )
         return sensed
 
     def _act(self, k: int, u: FloatArray) -> Failure | None:

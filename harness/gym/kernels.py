@@ -47,6 +47,39 @@ def given_input(
     return actuate(k, p, s, f, log, run)
 
 
+@kernel
+def observation(
+    k: int,
+    delivered: bool,
+    s: Sensors,
+    log: Log,
+    run: Run,
+    z: FloatArray,
+    fresh: FloatArray,
+    xs: FloatArray,
+    q: FloatArray,
+    r: float,
+) -> float:
+    """What an environment observes of sample k: where `delivered` (a measurement step,
+    not the last sample), the channels delivered at k in z (the others held) with
+    fresh[c] 1.0 where channel c delivered; xs (3n,) = x, x_ref and the tracking error
+    e = x - x_ref at k (angles wrapped). Returns the eq. 7.15 cost of the step that led
+    there (`eq715_cost` of e and u[k-1] - u_ref[k-1]; 0 at k = 0)."""
+    fresh[:] = 0.0
+    if delivered and len(s.idx):
+        stages.channels(k, s, log.x[k], z, fresh)
+    angles = vehicles.angle_flags(run.code)
+    n = log.x.shape[1]
+    for j in range(n):
+        d = log.x[k, j] - log.x_ref[k, j]
+        xs[j] = log.x[k, j]
+        xs[n + j] = log.x_ref[k, j]
+        xs[2 * n + j] = vehicles.wrap(d) if angles[j] else d
+    if k == 0:
+        return 0.0
+    return eq715_cost(xs[2 * n :], q, r, log.u[k - 1] - log.u_ref[k - 1])
+
+
 def observed(
     k: int,
     last: bool,
@@ -62,28 +95,12 @@ def observed(
     q: FloatArray,
     r: float,
 ) -> tuple[int, float, float, float]:
-    """`sense` of step k with the channels delivered at k in z (the others held) and
-    fresh[c] 1.0 where channel c delivered (none on the last sample, which ends the
-    episode), xs (3n,) = x, x_ref and the tracking error e = x - x_ref at k (angles
-    wrapped), and the eq. 7.15 cost of the step that led there (`eq715_cost` of e and
-    u[k-1] - u_ref[k-1]; 0 at k = 0)."""
+    """`sense` of step k, then its `observation` (the cost last)."""
     code, f1, f2 = sense(k, last, geoms, p, s, f, log, run)
-    fresh[:] = 0.0
-    if code == codes.GO and len(s.idx):
-        stages.channels(k, s, log.x[k], z, fresh)
-    angles = vehicles.angle_flags(run.code)
-    n = log.x.shape[1]
-    for j in range(n):
-        d = log.x[k, j] - log.x_ref[k, j]
-        xs[j] = log.x[k, j]
-        xs[n + j] = log.x_ref[k, j]
-        xs[2 * n + j] = vehicles.wrap(d) if angles[j] else d
-    e = xs[2 * n :]
-    cost = 0.0
-    if k > 0:
-        cost = eq715_cost(e, q, r, log.u[k - 1] - log.u_ref[k - 1])
+    cost = observation(k, code == codes.GO, s, log, run, z, fresh, xs, q, r)
     return code, f1, f2, cost
 
 
 GIVEN = entry(given_input)
 OBSERVED = entry(observed)
+OBSERVATION = entry(observation)

@@ -53,8 +53,4 @@ class Eq715Reward:
     r: float
 
     def __call__(self, step: Transition) -> float:
-        return self.of(step.e, step.u, step.u_ref, step.dt)
-
-    def of(self, e: FloatArray, u: FloatArray, u_ref: FloatArray, dt: float) -> float:
-        """The reward of a step from its parts (the environment's own call: no Transition)."""
-        return -0.5 * dt * eq715_cost(e, self.q, self.r, u - u_ref)
+        return -0.5 * step.dt * eq715_cost(step.e, self.q, self.r, step.u - step.u_ref)

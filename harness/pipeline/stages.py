@@ -76,11 +76,11 @@ class Run(NamedTuple):
     operating point of the observability test); u_noise (n_steps x m): the input noise,
     noisy: whether there is any; spent (4,): seconds in the plant, estimator,
     observability and controller stages; ts (2,) int64: the clock's scratch timespec.
-    Actuator faults (harness/perturbations.py), all neutral without them: faulty: whether
-    there is any; act_lag (m,) int64 the delay of each input in control steps; act_gain
-    (n_steps x m) the factor on each input at each step; act_stuck (n_steps x m) whether
-    it holds its last applied value; act_u (m,): the input applied at the last step (the
-    plant's initial input before the first).
+    Actuator faults (harness/perturbations.py), all neutral without them (a run has one
+    when its log keeps u_applied): act_lag (m,) int64 the delay of each input in control
+    steps; act_gain (n_steps x m) the factor on each input at each step; act_stuck
+    (n_steps x m) whether it holds its last applied value; act_u (m,): the input applied
+    at the last step (the plant's initial input before the first).
     """
 
     code: int
@@ -94,7 +94,6 @@ class Run(NamedTuple):
     noisy: bool
     spent: FloatArray
     ts: np.ndarray
-    faulty: bool
     act_lag: np.ndarray
     act_gain: FloatArray
     act_stuck: np.ndarray
@@ -274,15 +273,14 @@ def applied_input(k: int, log: Log, run: Run) -> FloatArray:
         v = log.u[i, j] if i >= 0 else log.u_ref[0, j]
         out[j] = run.act_u[j] if run.act_stuck[k, j] else v * run.act_gain[k, j]
     run.act_u[:] = out
-    if log.u_applied.shape[0]:
-        log.u_applied[k] = out
+    log.u_applied[k] = out
     return out
 
 
 @kernel
 def advance(k: int, p: object, log: Log, run: Run) -> None:
     """Hold u[k] plus the input noise on the plant for one period; its limits at the end."""
-    u = applied_input(k, log, run) if run.faulty else log.u[k].copy()
+    u = applied_input(k, log, run) if log.u_applied.shape[0] else log.u[k].copy()
     if run.noisy:
         u = u + run.u_noise[k]
     plant.advance(p, u, run.dt)
