@@ -171,7 +171,7 @@ def cmd_margin(args: argparse.Namespace) -> int:
             args.scenario, args.vary, lo, hi,
             seeds=[scn.seed + i for i in range(args.seeds)], tol=args.tol, ceilings=ceilings,
             overrides=args.set, jobs=args.jobs, backend=args.backend, stop=stop,
-            pool=args.pool, address=args.address,
+            pool=args.pool, address=args.address, step=args.step,
         )  # fmt: skip
     text = margin.table(m)
     print(text)
@@ -366,6 +366,13 @@ def make_parser() -> argparse.ArgumentParser:
     mg.add_argument("--range", required=True, nargs=2, type=float, metavar=("LO", "HI"))
     mg.add_argument("--seeds", type=int, default=3, help="seeds seed..seed+N-1, worst case")
     mg.add_argument("--tol", type=float, default=0.05, help="relative bracket (default 0.05)")
+    mg.add_argument(
+        "--step",
+        type=float,
+        default=None,
+        help="probe whole multiples of STEP only (a latency: the control period); "
+        "the bracket is then margin and margin + STEP",
+    )
     mg.add_argument(
         "--late-rmse",
         action="append",

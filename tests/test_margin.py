@@ -11,6 +11,7 @@ import pytest
 
 from unimoto.harness.batch.margin import as_json, find_margin
 from unimoto.harness.cli import main
+from unimoto.models.errors import ScenarioError
 
 KEY = "disturbance.perturbations.0.impulse.1"
 CHEAP = ("duration=10.5", "initial_error={}")
@@ -29,6 +30,25 @@ def test_margin_is_bracketed_and_reproducible() -> None:
     assert m.margin == pytest.approx(14.1421, rel=1e-4)
     again = find_margin("unicycle_push", KEY, 1.0, 200.0, **kw)  # type: ignore[arg-type]
     assert as_json(again) == as_json(m)
+
+
+def test_a_stepped_margin_probes_whole_periods_and_brackets_by_one_step() -> None:
+    """A latency takes whole control periods only: --step 0.01 bisects on the count, and
+    the answer is k periods pass, k + 1 fail."""
+    key, step = "disturbance.perturbations.0.delay", 0.01
+    kw = dict(seeds=[2], ceilings={"x": 0.3}, overrides=("duration=10",),
+              backend="interpreted", step=step)  # fmt: skip
+    m = find_margin("unicycle_latency", key, 0.01, 0.64, **kw)  # type: ignore[arg-type]
+    assert m.bracketed and m.monotone and m.margin is not None and m.above is not None
+    for p in m.probes:  # every probe a whole number of periods
+        assert abs(p.value / step - round(p.value / step)) < 1e-9
+    assert round(m.above / step) == round(m.margin / step) + 1
+    by_value = {p.value: p for p in m.probes}
+    assert by_value[m.margin].survived and not by_value[m.above].survived
+    # Measured: 20 periods pass (late x RMSE 0.193 m), 21 fail (5.79 m).
+    assert round(m.margin / step) == 20
+    with pytest.raises(ScenarioError, match="--step"):
+        find_margin("unicycle_latency", key, 0.015, 0.64, **kw)  # type: ignore[arg-type]
 
 
 def test_margin_refuses_a_key_the_scenario_has_not(tmp_path: Path) -> None:

@@ -9,7 +9,9 @@ search assumes survival is monotone in v (it holds below the margin, fails above
     survives ? lo = v : hi = v.
 
 It ends by running lo (1 + tol) itself, so the answer is a checked bracket: the margin
-passes and margin (1 + tol) fails. A probe above a failure that passes again is reported
+passes and margin (1 + tol) fails. With a step S (a key that takes whole multiples of S
+only, such as a latency in control periods) every probe is k S: the bisection runs on
+k, and the bracket is k S passes, (k + 1) S fails. A probe above a failure that passes again is reported
 (`monotone: false`). The seeds of one value run on the batch pool (workers.run_all); the
 values one after another. Every decision depends on the runs' figures only, so the same
 command gives the same table.
@@ -52,12 +54,16 @@ class Margin:
     above: float | None
     monotone: bool
     probes: list[Probe] = field(default_factory=list)
+    step: float | None = None
 
     @property
     def bracketed(self) -> bool:
-        """The margin passed and margin (1 + tol) failed, both run."""
+        """The margin passed and margin (1 + tol) failed (margin + step with a step), both
+        run."""
         if self.margin is None or self.above is None or not self.monotone:
             return False
+        if self.step is not None:
+            return self.above <= self.margin + self.step * (1.0 + 1e-9)
         return self.above <= self.margin * (1.0 + self.tol) * (1.0 + 1e-12)
 
 
@@ -110,12 +116,19 @@ def find_margin(
     max_probes: int = 40,
     pool: str = "local",
     address: str | None = None,
+    step: float | None = None,
 ) -> Margin:
     """The margin of `key` in [lo, hi] (0 <= lo < hi; see the module's text). pool: the
     seeds of a probe on local processes (`jobs` of them) or as Ray tasks (`jobs` CPUs of
-    a local Ray, or the cluster at `address`): the same runs, the same table."""
+    a local Ray, or the cluster at `address`): the same runs, the same table. step: every
+    probe a whole multiple of it (lo and hi must be)."""
     if not (0.0 <= lo < hi) or tol <= 0.0:
         raise ScenarioError(f"--range {lo:g} {hi:g} --tol {tol:g}: need 0 <= LO < HI, TOL > 0")
+    if step is not None:
+        if not step > 0.0 or not all(_whole(v / step) for v in (lo, hi)):
+            raise ScenarioError(
+                f"--step {step:g}: need STEP > 0 with LO and HI whole multiples of it"
+            )
     ceilings = dict(ceilings or {})
     stop = stop if stop is not None else StopFlag()
     probes: list[Probe] = []
@@ -153,12 +166,21 @@ def find_margin(
         return ok
 
     def answer(margin: float | None, above: float | None, monotone: bool = True) -> Margin:
-        return Margin(key, lo, hi, tol, tuple(seeds), margin, above, monotone, probes)
+        return Margin(key, lo, hi, tol, tuple(seeds), margin, above, monotone, probes, step)
 
     if not survives(lo):
         return answer(None, lo)
     if survives(hi):
         return answer(hi, None)
+    if step is not None:
+        ka, kb = round(lo / step), round(hi / step)  # ka survives, kb fails
+        while kb > ka + 1:
+            k = (ka + kb) // 2
+            if survives(k * step):
+                ka = k
+            else:
+                kb = k
+        return answer(ka * step, kb * step)
     a, b = lo, hi  # a survives, b fails
     for _ in range(max_probes):
         if a > 0.0 and b <= a * (1.0 + tol):
@@ -176,9 +198,14 @@ def find_margin(
     return answer(a, b)
 
 
+def _whole(x: float) -> bool:
+    return abs(x - round(x)) <= 1e-9 * max(1.0, abs(x))
+
+
 def table(m: Margin) -> str:
     """The probes and the answer, as text (what `unimoto margin` prints and writes)."""
-    rows = [f"margin of {m.key} over seeds {list(m.seeds)} (tol {m.tol:g})"]
+    grain = f"step {m.step:g}" if m.step is not None else f"tol {m.tol:g}"
+    rows = [f"margin of {m.key} over seeds {list(m.seeds)} ({grain})"]
     rows.append(f"{'value':>14}  survived  statuses")
     for p in m.probes:
         late = (
@@ -210,6 +237,7 @@ def as_json(m: Margin) -> dict[str, Any]:
         "key": m.key,
         "range": [m.lo, m.hi],
         "tol": m.tol,
+        "step": m.step,
         "seeds": list(m.seeds),
         "margin": m.margin,
         "above": m.above,
