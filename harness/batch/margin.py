@@ -11,9 +11,10 @@ search assumes survival is monotone in v (it holds below the margin, fails above
 It ends by running lo (1 + tol) itself, so the answer is a checked bracket: the margin
 passes and margin (1 + tol) fails. With a step S (a key that takes whole multiples of S
 only, such as a latency in control periods) every probe is k S: the bisection runs on
-k, and the bracket is k S passes, (k + 1) S fails. A probe above a failure that passes again is reported
-(`monotone: false`). The seeds of one value run on the batch pool (workers.run_all); the
-values one after another. Every decision depends on the runs' figures only, so the same
+k, and the bracket is k S passes, (k + 1) S fails. A probe above a failure that passes
+again is reported (`monotone: false`). The seeds of one value run on the batch pool
+(workers.run_all); the values one after another. Every decision depends on the runs'
+figures only, so the same
 command gives the same table.
 """
 
