@@ -14,8 +14,7 @@ only, such as a latency in control periods) every probe is k S: the bisection ru
 k, and the bracket is k S passes, (k + 1) S fails. A probe above a failure that passes
 again is reported (`monotone: false`). The seeds of one value run on the batch pool
 (workers.run_all); the values one after another. Every decision depends on the runs'
-figures only, so the same
-command gives the same table.
+figures only, so the same command gives the same table.
 """
 
 from __future__ import annotations
