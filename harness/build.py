@@ -13,9 +13,11 @@ import numpy as np
 
 from unimoto.controllers.base import Controller, StepInfo
 from unimoto.estimators.base import Estimator
+from unimoto.harness import perturbations
 from unimoto.harness.plants.base import Plant
 from unimoto.harness.plants.cache import PlantCache
 from unimoto.harness.plants.model import ModelPlant
+from unimoto.harness.plants.road import RoadGeom
 from unimoto.harness.scenario import (
     DkfConfig,
     EkfConfig,
@@ -67,9 +69,12 @@ class FeedforwardOnly:
         return np.asarray(ref.input(t), dtype=np.float64)
 
 
-def build_plant(scn: Scenario, plants: PlantCache | None = None) -> Plant:
-    """The true plant. MuJoCo plants come from `plants` when given (built there on first
-    use); keys hold only what changes the compiled model."""
+def build_plant(
+    scn: Scenario, plants: PlantCache | None = None, road: tuple[RoadGeom, ...] = ()
+) -> Plant:
+    """The true plant, with the road's geoms (MuJoCo only; perturbations.road). MuJoCo
+    plants come from `plants` when given (built there on first use); keys hold only what
+    changes the compiled model."""
     pc = scn.plant
     plants = plants if plants is not None else PlantCache()
     match (scn.vehicle, pc.kind):
@@ -85,8 +90,10 @@ def build_plant(scn: Scenario, plants: PlantCache | None = None) -> Plant:
             from unimoto.harness.plants.unicycle import MujocoUnicyclePlant
 
             return plants.get(
-                ("unicycle", pc.timestep, pc.mass_scale),
-                lambda: MujocoUnicyclePlant(timestep=pc.timestep, mass_scale=pc.mass_scale),
+                ("unicycle", pc.timestep, pc.mass_scale, road),
+                lambda: MujocoUnicyclePlant(
+                    timestep=pc.timestep, mass_scale=pc.mass_scale, road=road
+                ),
             )
         case ("motorcycle", "mujoco"):
             from unimoto.harness.plants.motorcycle import MujocoMotorcyclePlant
@@ -94,7 +101,7 @@ def build_plant(scn: Scenario, plants: PlantCache | None = None) -> Plant:
             pos = (pc.payload_pos[0], pc.payload_pos[1], pc.payload_pos[2])
             return plants.get(
                 ("motorcycle", pc.timestep, pc.mass_scale, pc.trail, pc.head_angle,
-                 pc.payload_kg, pos),
+                 pc.payload_kg, pos, road),
                 lambda: MujocoMotorcyclePlant(
                     timestep=pc.timestep,
                     mass_scale=pc.mass_scale,
@@ -102,6 +109,7 @@ def build_plant(scn: Scenario, plants: PlantCache | None = None) -> Plant:
                     head_angle=pc.head_angle,
                     payload_kg=pc.payload_kg,
                     payload_pos=pos,
+                    road=road,
                 ),
             )  # fmt: skip
     raise AssertionError(f"unhandled plant {scn.vehicle}/{pc.kind}")
@@ -276,6 +284,9 @@ def build(scn: Scenario, plants: PlantCache | None = None, *, source: str = "") 
         wps = None if rc.waypoints is None else tuple(tuple(p) for p in rc.waypoints)
         key = (scn.vehicle, rc.path, rc.speed, rc.size, wps, params)
         reference = plants.references.get(key, lambda: build_reference(scn, model, params))
+    road = perturbations.road(scn, reference, where=source)
+    if road:  # the plant again, now with the road placed on the reference's path
+        plant = build_plant(scn, plants, road)
     controller = build_controller(scn, model, source=source)
     sensors = None
     estimator = None

@@ -8,8 +8,11 @@ Everything random is drawn here, before the run, each perturbation from its own 
   of impulse J over T seconds is the force F = J / T over the T / h physics steps of
   [start, start + T); a gust is its wrench times its profile at each physics step
   (`gust_profile`: 1, a sine, or seeded band-limited random wind).
-- sensor_latency, dropout, outliers: the sensors' record (harness/pipeline/stages.py
-  `Sensors`: lag, buf, drop, extra), read by the `measure` kernel.
+- sensor_latency, dropout, outliers, sensor_bias: the sensors' record
+  (harness/pipeline/stages.py `Sensors`: lag, buf, drop, extra), read by the `measure`
+  kernel; a bias is its offset in `extra` over its window, an outlier its +-size there.
+- bump, ice: geoms of the MuJoCo plant's road (harness/road.py), placed on the reference
+  path when the run is built.
 - actuator_latency, actuator_stuck, actuator_weak: the run's record (stages.py `Run`:
   act_lag, act_gain, act_stuck), read by the `advance` kernel (`applied_input`).
 
@@ -27,19 +30,24 @@ from scipy.signal import lfilter
 
 from unimoto.harness.pipeline.stages import Sensors
 from unimoto.harness.plants.forces import Forces
+from unimoto.harness.plants.road import RoadGeom, bump_geom, ice_geom, path_length, point_at
 from unimoto.harness.scenario import (
     ActuatorLatencyConfig,
     ActuatorStuckConfig,
     ActuatorWeakConfig,
+    BumpConfig,
     DropoutConfig,
     GustConfig,
+    IceConfig,
     OutliersConfig,
     Perturbation,
     PushConfig,
     Scenario,
+    SensorBiasConfig,
     SensorLatencyConfig,
 )
-from unimoto.models.base import FloatArray
+from unimoto.models.base import FloatArray, Reference
+from unimoto.models.errors import ScenarioError
 
 # The scenario's own streams: sensor noise, input noise, odometry noise (harness/loop.py).
 BASE_STREAMS = 3
@@ -162,13 +170,20 @@ def sensor_faults(
     drop = np.zeros((n_steps, k), dtype=np.bool_)
     extra = np.zeros((n_steps, k))
     for p, seq in zip(scn.disturbance.perturbations, seeds, strict=True):
-        if not isinstance(p, SensorLatencyConfig | DropoutConfig | OutliersConfig):
+        if not isinstance(
+            p, SensorLatencyConfig | DropoutConfig | OutliersConfig | SensorBiasConfig
+        ):
             continue
         listed = np.array(
             [p.channels is None or names[int(i)] in p.channels for i in s.idx], dtype=bool
         )
         if isinstance(p, SensorLatencyConfig):
             lag[listed] += _steps(p.delay, dt)
+            continue
+        if isinstance(p, SensorBiasConfig):
+            a = _steps(p.start, dt)
+            b = n_steps if p.duration is None else min(n_steps, a + _steps(p.duration, dt))
+            extra[a:b, listed] += p.offset
             continue
         rng = np.random.default_rng(seq)
         if isinstance(p, DropoutConfig):
@@ -187,11 +202,21 @@ def sensor_faults(
     return s._replace(lag=lag, buf=np.zeros((depth, n)), drop=drop, extra=extra)
 
 
-def describe(scn: Scenario) -> list[dict[str, Any]]:
-    """Each perturbation with its parameters (the metrics JSON's `perturbations`)."""
+def describe(scn: Scenario, placed: Sequence[RoadGeom] = ()) -> list[dict[str, Any]]:
+    """Each perturbation with its parameters (the metrics JSON's `perturbations`); a road
+    feature also with where `road` placed it (`placed`: x, y [m], heading [rad])."""
+    where = {g.name: g for g in placed}
     out = []
     for i, p in enumerate(scn.disturbance.perturbations):
         d = p.model_dump()
+        g = where.get(f"road_{i}")
+        if g is not None:
+            # The crest (bump) or the start (ice) on the path, and the path's heading there.
+            x, y = g.pos[0], g.pos[1]
+            if g.kind == "box":
+                x -= g.size[0] * math.cos(g.heading)
+                y -= g.size[0] * math.sin(g.heading)
+            d["placed"] = {"x": x, "y": y, "heading": g.heading}
         random = isinstance(p, DropoutConfig | OutliersConfig) or (
             isinstance(p, GustConfig) and p.shape == "random"
         )
@@ -230,3 +255,33 @@ def actuator_faults(
         else:
             gain[a:b, listed] *= p.gain
     return lag, gain, stuck
+
+
+def road(scn: Scenario, ref: Reference, *, where: str = "") -> tuple[RoadGeom, ...]:
+    """The scenario's bumps and ice patches placed on the path `ref` traces over the run
+    (harness/plants/road.py). A feature whose `at` is past the path's end is refused
+    (ScenarioError naming `where`, the scenario's file, and the field)."""
+    feats = [
+        (i, p)
+        for i, p in enumerate(scn.disturbance.perturbations)
+        if isinstance(p, BumpConfig | IceConfig)
+    ]
+    if not feats:
+        return ()
+    s, xy = path_length(ref, scn.duration, 1.0 / scn.controller.rate_hz)
+    out = []
+    for i, p in feats:
+        if p.at > s[-1]:
+            key = f"disturbance.perturbations.{i}.at"
+            raise ScenarioError(
+                f"{where + ': ' if where else ''}{key}: {p.at:g} m is off the map: the "
+                f"reference path is {s[-1]:.4g} m long over the run's {scn.duration:g} s"
+            )
+        x, y, heading = point_at(s, xy, p.at)
+        name = f"road_{i}"
+        if isinstance(p, BumpConfig):
+            kw = dict(height=p.height, length=p.length, width=p.width)
+            out.append(bump_geom(name, x, y, heading, **kw))
+        else:
+            out.append(ice_geom(name, x, y, heading, length=p.length, width=p.width, mu=p.mu))
+    return tuple(out)

@@ -544,6 +544,46 @@ class OutliersConfig(_SensorFault):
     """In the channel's unit (m, rad, rad/s, m/s)."""
 
 
+class SensorBiasConfig(_SensorFault):
+    """A constant offset on each listed channel over [start, start + duration)."""
+
+    kind: Literal["sensor_bias"]
+    offset: Num = Field(ge=-1e4, le=1e4)
+    """In the channel's unit (m, rad, rad/s, m/s)."""
+    start: Num = Field(0.0, ge=0.0)
+    """When it starts [s]: a whole number of control periods."""
+    duration: Num | None = Field(None, gt=0.0)
+    """[s]: a whole number of control periods; None: to the end of the run."""
+
+
+class _RoadFeature(_Strict):
+    at: Num = Field(ge=0.0, le=1e5)
+    """Where it is [m]: arc length along the reference path from its start (harness/road.py);
+    it must lie on the path the run covers."""
+    length: Num = Field(gt=0.0, le=100.0)
+    """[m] along the path."""
+    width: Num = Field(3.0, gt=0.0, le=100.0)
+    """[m] across the path."""
+
+
+class BumpConfig(_RoadFeature):
+    """A bump across the road, its crest at `at`: a cylinder lying across the path that
+    stands `height` above the ground over `length`."""
+
+    kind: Literal["bump"]
+    height: Num = Field(gt=0.0, le=0.5)
+    """[m]."""
+    length: Num = Field(1.0, gt=0.0, le=100.0)
+
+
+class IceConfig(_RoadFeature):
+    """A patch of low-friction ground from `at` to `at` + length along the path, 1 mm thick
+    (harness/road.py), with sliding friction mu (the ground's: 1)."""
+
+    kind: Literal["ice"]
+    mu: Num = Field(gt=0.0, le=1.0)
+
+
 class _ActuatorFault(_Strict):
     channels: list[str] | None = None
     """The inputs it acts on, by the model's input names (unicycle v, omega; motorcycle
@@ -587,17 +627,22 @@ Perturbation = Annotated[
     | SensorLatencyConfig
     | DropoutConfig
     | OutliersConfig
+    | SensorBiasConfig
+    | BumpConfig
+    | IceConfig
     | ActuatorLatencyConfig
     | ActuatorStuckConfig
     | ActuatorWeakConfig,
     Field(discriminator="kind"),
 ]
 ACTUATOR_KINDS = ("actuator_latency", "actuator_stuck", "actuator_weak")
-PERTURBATION_KINDS = ("push", "gust", "sensor_latency", "dropout", "outliers", *ACTUATOR_KINDS)
-# The kinds a plant takes: the model plant has no bodies to push.
+SENSOR_KINDS = ("sensor_latency", "dropout", "outliers", "sensor_bias")
+ROAD_KINDS = ("bump", "ice")
+PERTURBATION_KINDS = ("push", "gust", *SENSOR_KINDS, *ROAD_KINDS, *ACTUATOR_KINDS)
+# The kinds a plant takes: the model plant has no bodies to push and no road.
 PLANT_KINDS = {
     "mujoco": PERTURBATION_KINDS,
-    "model": ("sensor_latency", "dropout", "outliers", *ACTUATOR_KINDS),
+    "model": (*SENSOR_KINDS, *ACTUATOR_KINDS),
 }
 
 
@@ -768,6 +813,8 @@ def check_perturbations(scn: Scenario) -> None:
         if isinstance(p, _ActuatorFault):
             _check_actuator_fault(scn, p, key, period)
             continue
+        if isinstance(p, _RoadFeature):
+            continue  # placed on the path, and checked there, by harness/road.py
         if not measured:
             raise ValueError(
                 f"{key}.kind: a {p.kind} acts on the estimator's measured states; this "
@@ -780,6 +827,14 @@ def check_perturbations(scn: Scenario) -> None:
                 )
         if isinstance(p, SensorLatencyConfig):
             _check_delay(p.delay, period, f"{key}.delay", scn.duration)
+        if isinstance(p, SensorBiasConfig):
+            _steps(p.start, period, f"{key}.start", "control periods")
+            if p.duration is not None:
+                _steps(p.duration, period, f"{key}.duration", "control periods")
+            if p.start >= scn.duration - _EXACT:
+                raise ValueError(
+                    f"{key}.start: {p.start:g} s is not before the run's end ({scn.duration:g} s)"
+                )
         if isinstance(p, DropoutConfig):
             for j, (start, length) in enumerate(p.windows):
                 _steps(start, period, f"{key}.windows.{j}.0", "control periods")

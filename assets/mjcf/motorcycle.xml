@@ -41,9 +41,11 @@
            MuJoCo mixes the solref of the two geoms of a contact, so the ground carries the
            same 2 ms time constant (2x the physics step). Measured on the 20 m circle at 5 m/s
            (true state fed back): ground at the default 0.02 s with the tyres at 4 ms (12 ms
-           mixed) left the frame 1.45 mrad off its path's heading; 2 ms on both, 0.14 mrad. -->
+           mixed) left the frame 1.45 mrad off its path's heading; 2 ms on both, 0.14 mrad.
+           priority="1": the tyre's contact parameters win over the ground's (the same values),
+           so that an ice patch can set the tyre's friction alone (harness/plants/road.py). -->
       <geom type="ellipsoid" size="0.3 0.03 0.3" contype="1" conaffinity="0" condim="3"
-            friction="1 0.005 0.0001" solref="0.002 1" rgba="0.1 0.1 0.1 1"/>
+            priority="1" friction="1 0.005 0.0001" solref="0.002 1" rgba="0.1 0.1 0.1 1"/>
     </default>
   </default>
 

@@ -22,9 +22,11 @@
            MuJoCo mixes the solref of the two geoms of a contact, so the ground carries the
            same 2 ms time constant (2x the physics step). Measured on the on-reference circle:
            ground at the default 0.02 s gave a steady heading error of 2.8 mrad (side slip),
-           0.004 s on both 0.79 mrad, 0.002 s on both 0.28 mrad. -->
+           0.004 s on both 0.79 mrad, 0.002 s on both 0.28 mrad.
+           priority="1": the tyre's contact parameters win over the ground's (the same values),
+           so that an ice patch can set the tyre's friction alone (harness/plants/road.py). -->
       <geom type="ellipsoid" size="0.1 0.02 0.1" contype="1" conaffinity="0" condim="3"
-            friction="1 0.005 0.0001" solref="0.002 1" rgba="0.15 0.15 0.15 1"/>
+            priority="1" friction="1 0.005 0.0001" solref="0.002 1" rgba="0.15 0.15 0.15 1"/>
     </default>
     <default class="caster">
       <!-- Frictionless ball: priority="1" makes its condim / friction win the pair. -->

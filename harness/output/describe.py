@@ -80,6 +80,9 @@ def _short(v: Any) -> str:
         return f"{v:g}"
     if isinstance(v, list | tuple):
         return "[" + ", ".join(_short(x) for x in v) + "]"
+    if isinstance(v, dict):  # a road feature's `placed`: (x, y, heading) to 3 digits
+        return "(" + ", ".join(f"{k} {x:.3g}" if isinstance(x, float) else f"{k} {x}"
+                               for k, x in v.items()) + ")"  # fmt: skip
     return str(v)
 
 

@@ -14,6 +14,7 @@ plant object runs many scenarios.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
 
@@ -28,6 +29,14 @@ from unimoto.harness.plants.geometry import body_names, visual_geoms
 from unimoto.harness.plants.health import UNSTABLE_INDICES, route_warnings
 from unimoto.harness.plants.limits import ActuatorLimits
 from unimoto.harness.plants.mjcalls import mj_kinematics, mj_step, mju_quat2Mat
+from unimoto.harness.plants.road import (
+    Ice,
+    RoadGeom,
+    add_road,
+    apply_ice,
+    ice_record,
+    switched_off,
+)
 from unimoto.harness.shipped import mjcf_path
 from unimoto.models.base import FloatArray, Model
 from unimoto.models.kernel import Backend, entry, kernel
@@ -123,7 +132,7 @@ class UnicycleRecord(NamedTuple):
     heading [rad]; limited (1,): a wheel at a limit at the end of the last advance;
     bad_input (1,): the last advance was given a non-finite input (a latched failure).
     forces: the run's pushes and gusts (harness/plants/forces.py), applied before each
-    physics step.
+    physics step; ice: the road's ice patches (harness/plants/road.py), likewise.
     """
 
     m_addr: int
@@ -152,6 +161,7 @@ class UnicycleRecord(NamedTuple):
     limited: np.ndarray
     bad_input: np.ndarray
     forces: Forces
+    ice: Ice
 
 
 @kernel
@@ -211,12 +221,14 @@ def unicycle_advance(p: UnicycleRecord, u: FloatArray, duration: float) -> None:
             cmd[:] = rate_limit(cmd, targets, p.max_step)
             ctrl[act[0]] = cmd[0]
             ctrl[act[1]] = cmd[1]
+            apply_ice(p.ice)
             apply_forces(p.forces)
             mj_step(p.m_addr, p.d_addr)
             done += 1
         else:
             chunk = min(steps - done, p.unwrap_steps)
             for _ in range(chunk):
+                apply_ice(p.ice)
                 apply_forces(p.forces)
                 mj_step(p.m_addr, p.d_addr)
             done += chunk
@@ -276,6 +288,7 @@ class MujocoUnicyclePlant:
         mass_scale: float = 1.0,
         xml_path: str | Path | None = None,
         wheel_accel_limit: float = 40.0,
+        road: Sequence[RoadGeom] = (),
     ) -> None:
         if timestep <= 0.0:
             raise ValueError(f"timestep must be positive, got {timestep}")
@@ -285,7 +298,9 @@ class MujocoUnicyclePlant:
             raise ValueError(f"wheel_accel_limit must be positive, got {wheel_accel_limit}")
         path = Path(xml_path) if xml_path is not None else mjcf_path("unicycle.xml")
         route_warnings()
-        m = mujoco.MjModel.from_xml_path(str(path))
+        spec = mujoco.MjSpec.from_file(str(path))
+        add_road(spec, road)
+        m = spec.compile()
         m.opt.timestep = timestep
         # A blow-up must show as a non-finite state, not as a silent reset to qpos0.
         m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
@@ -323,7 +338,8 @@ class MujocoUnicyclePlant:
         right = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "wheel_right"))
         self.track = float(m.body_pos[left][1] - m.body_pos[right][1])  # [m]
 
-        self._rest_height, self._rest_tilt = self._settle()
+        with switched_off(m):  # the rest pose at the origin, whatever the road there
+            self._rest_height, self._rest_tilt = self._settle()
         self._limits = ActuatorLimits.of(m, self._act)
         self.backend: Backend = "compiled"
         d, lim = self._d, self._limits
@@ -354,6 +370,7 @@ class MujocoUnicyclePlant:
             limited=np.zeros(1, dtype=np.bool_),
             bad_input=np.zeros(1, dtype=np.bool_),
             forces=no_forces(d.xfrc_applied),
+            ice=ice_record(m, d, road, ("tyre_left", "tyre_right")),
         )
         self.reset(np.zeros(3), np.zeros(2))
 

@@ -14,6 +14,7 @@ parameters, read off the nominal build) come before the plant object exists.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import mujoco
@@ -43,6 +44,7 @@ from unimoto.harness.plants.motorcycle.step import (
     motorcycle_poses,
     motorcycle_state,
 )
+from unimoto.harness.plants.road import RoadGeom, add_road, ice_record, switched_off
 from unimoto.harness.shipped import mjcf_path
 from unimoto.models.base import FloatArray
 from unimoto.models.kernel import Backend, entry
@@ -58,9 +60,11 @@ def compile_vehicle(
     payload_kg: float,
     payload_pos: tuple[float, float, float],
     xml_path: str | Path | None = None,
+    road: Sequence[RoadGeom] = (),
 ) -> tuple[mujoco.MjModel, Identity]:
-    """The compiled vehicle as built (masses scaled, payload on) and the Identity of its
-    nominal build (mass scale 1, no payload: what the controller's model may know)."""
+    """The compiled vehicle as built (masses scaled, payload on, the road's geoms added) and
+    the Identity of its nominal build (mass scale 1, no payload, the road's collisions off:
+    what the controller's model may know)."""
     spec = build_spec(
         Path(xml_path) if xml_path else mjcf_path("motorcycle.xml"),
         timestep=timestep,
@@ -69,6 +73,7 @@ def compile_vehicle(
     )
     if payload_kg > 0.0:
         add_payload(spec, payload_kg, payload_pos)
+    add_road(spec, road)
     m = spec.compile()
     scratch = mujoco.MjData(m)
     # The nominal model is measured without the payload: its mass is zero until then.
@@ -77,7 +82,8 @@ def compile_vehicle(
         load = (float(m.body_mass[payload]), m.body_inertia[payload].copy())
         m.body_mass[payload], m.body_inertia[payload] = 0.0, 0.0
         mujoco.mj_setConst(m, scratch)
-    nominal = identify(m, Parts.of(m))
+    with switched_off(m):
+        nominal = identify(m, Parts.of(m))
     if mass_scale != 1.0:
         # Uniform scaling keeps every CoM, hence b and h; setConst refreshes the derived
         # quantities (subtree masses, constraint weights).
@@ -117,6 +123,7 @@ class MujocoMotorcyclePlant:
         payload_kg: float = 0.0,
         payload_pos: tuple[float, float, float] = (0.35, 0.0, 0.6),  # [m], frame coordinates
         xml_path: str | Path | None = None,
+        road: Sequence[RoadGeom] = (),
     ) -> None:
         if timestep <= 0.0 or mass_scale <= 0.0:
             raise ValueError("timestep and mass_scale must be positive")
@@ -131,6 +138,7 @@ class MujocoMotorcyclePlant:
             payload_kg=payload_kg,
             payload_pos=payload_pos,
             xml_path=xml_path,
+            road=road,
         )
         self.mjmodel = m
         self.mjdata = mujoco.MjData(m)
@@ -146,8 +154,9 @@ class MujocoMotorcyclePlant:
         self.gyro_kappa = nominal.gyro_kappa
         self.crown_kappa = nominal.crown_kappa
         # The vehicle as built (payload and mass scale included): what the model does not know.
-        self.true_params = measure_params(m, parts)
-        self._sink = static_sink(m, parts)
+        with switched_off(m):  # measured at the origin, whatever the road there
+            self.true_params = measure_params(m, parts)
+            self._sink = static_sink(m, parts)
         self._r = float(m.geom_size[parts.rear_tyre, 0])  # rear tyre radius [m]
         self._w = float(m.geom_size[parts.rear_tyre, 1])  # rear tyre half-width [m]
         self._pitch0 = 0.0  # frame pitch set by the last reset [rad]
@@ -185,6 +194,7 @@ class MujocoMotorcyclePlant:
             sp=np.array([0.0, 0.0, self._r]),
             saturated=np.zeros(3, dtype=np.bool_),
             forces=no_forces(d.xfrc_applied),
+            ice=ice_record(m, d, road, ("rear_tyre", "front_tyre")),
         )
         self.body_names: tuple[str, ...] = body_names(m)
         self.geoms: list[GeomVisual] = visual_geoms(m)

@@ -9,6 +9,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from unimoto.harness.plants.road import road_ids
+
 TYRES = ("rear_tyre", "front_tyre")
 GROUND = "ground"
 
@@ -75,7 +77,7 @@ class Parts:
     the free joint's addresses; qpos / dof: the hinges' (rear_wheel, steer, front_wheel);
     act_drive / act_steer / act_rate: the rear wheel's rate servo and the steering position
     and rate servos; rear_tyre / front_tyre: geoms; allowed: (ngeom,) the geoms that may
-    touch (the tyres and the ground itself).
+    touch (the tyres, the ground itself and the road's geoms).
     """
 
     frame: int
@@ -108,6 +110,7 @@ class Parts:
         allowed = np.zeros(m.ngeom, dtype=bool)
         for name in (*TYRES, GROUND):
             allowed[oid(geom, name)] = True
+        allowed[road_ids(m)] = True  # the road is ground
         return Parts(
             frame=oid(body, "rear_frame"),
             rear=oid(body, "rear_wheel"),

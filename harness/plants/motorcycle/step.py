@@ -21,6 +21,7 @@ from unimoto.harness.plants.base import plant_kernels
 from unimoto.harness.plants.forces import Forces, apply_forces
 from unimoto.harness.plants.mjcalls import mj_kinematics, mj_step
 from unimoto.harness.plants.motorcycle.frame import ground_contact, rolling_radius
+from unimoto.harness.plants.road import Ice, apply_ice
 from unimoto.models.base import FloatArray
 from unimoto.models.kernel import kernel
 from unimoto.models.primitives import arcsin, arctan2, tan
@@ -41,7 +42,8 @@ class MotorcycleRecord(NamedTuple):
     State: sp (3,) = the speed set-point v_sp [m/s], the steering set-point delta_sp [rad]
     and the rolling radius [m] of the last advance; saturated (3,): each actuator at a limit
     at the end of the last advance. forces: the run's pushes and gusts
-    (harness/plants/forces.py), applied before each physics step.
+    (harness/plants/forces.py), applied before each physics step; ice: the road's ice
+    patches (harness/plants/road.py), likewise.
     """
 
     m_addr: int
@@ -74,6 +76,7 @@ class MotorcycleRecord(NamedTuple):
     sp: FloatArray
     saturated: np.ndarray
     forces: Forces
+    ice: Ice
 
 
 @kernel
@@ -149,6 +152,7 @@ def motorcycle_advance(p: MotorcycleRecord, u: FloatArray, duration: float) -> N
         ctrl[act[0]] = v_sp / r_roll  # rear wheel rate [rad/s]
         ctrl[act[1]] = delta_sp  # steering angle [rad]
         ctrl[act[2]] = delta_dot  # steering rate [rad/s]
+        apply_ice(p.ice)
         apply_forces(p.forces)
         mj_step(p.m_addr, p.d_addr)
     mj_kinematics(p.m_addr, p.d_addr)
