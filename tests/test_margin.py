@@ -25,7 +25,10 @@ def test_margin_is_bracketed_and_reproducible() -> None:
     # The margin passed, margin (1 + tol) was run and failed.
     assert by_value[m.margin].survived
     assert by_value[m.above].survived is False
-    assert m.above == pytest.approx(m.margin * 1.2, rel=1e-12)
+    edge = [p for p in m.probes if p.value == pytest.approx(m.margin * 1.2, rel=1e-12)]
+    assert len(edge) == 1 and not edge[0].survived  # margin (1 + tol) was run and failed
+    # above: the lowest failure seen, no higher than the edge.
+    assert m.above == min(p.value for p in m.probes if not p.survived) <= edge[0].value
     # Measured: 14.14 N s passes (late y RMSE 0.0176 m), 16.97 N s fails (0.0286 m).
     assert m.margin == pytest.approx(14.1421, rel=1e-4)
     again = find_margin("unicycle_push", KEY, 1.0, 200.0, **kw)  # type: ignore[arg-type]

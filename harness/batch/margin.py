@@ -9,7 +9,8 @@ search assumes survival is monotone in v (it holds below the margin, fails above
     survives ? lo = v : hi = v.
 
 It ends by running lo (1 + tol) itself, so the answer is a checked bracket: the margin
-passes and margin (1 + tol) fails. With a step S (a key that takes whole multiples of S
+passes and margin (1 + tol) fails; `above` is the lowest value seen to fail, at most
+margin (1 + tol). With a step S (a key that takes whole multiples of S
 only, such as a latency in control periods) every probe is k S: the bisection runs on
 k, and the bracket is k S passes, (k + 1) S fails. A probe above a failure that passes
 again is reported (`monotone: false`). The seeds of one value run on the batch pool
@@ -187,7 +188,7 @@ def find_margin(
             edge = a * (1.0 + tol)  # >= b: it fails unless survival is not monotone
             if survives(edge):
                 return answer(a, b, monotone=False)
-            return answer(a, edge)
+            return answer(a, b)  # b, the lowest failure seen, is at most edge
         if a == 0.0 and b <= tol:  # zero passes, b <= tol fails: the margin is zero
             return answer(0.0, b)
         v = math.sqrt(a * b) if a > 0.0 else 0.5 * (a + b)
