@@ -75,6 +75,45 @@ def test_disk_full_while_the_rrd_is_written_is_one_line_and_exit_1(
     assert sorted(p.name for p in small_disk.iterdir()) == []
 
 
+def _stuck_writer(chunk: bytes, until_full: bool) -> object:
+    """A fill that writes `chunk` (until the disk is full, with until_full), then blocks
+    as a writer stuck on a full disk does (for 5 s, then the daemon thread ends)."""
+    import threading
+
+    def fill(tmp: Path) -> None:
+        with open(tmp, "wb", buffering=0) as f:
+            try:
+                while True:
+                    f.write(chunk)
+                    if not until_full:
+                        break
+            except OSError:
+                pass
+            threading.Event().wait(5.0)
+
+    return fill
+
+
+def test_a_writer_stalled_on_a_full_disk_says_so(small_disk: Path, tmp_path: Path) -> None:
+    """The SDK's writer can block on a full disk instead of failing: the stall's error
+    then names the full disk (errno ENOSPC); a stall with room left stays a stall
+    (ETIMEDOUT). Either way nothing is left under the final name or the temporary one."""
+    import errno
+
+    from unimoto.harness.output.recording_file import write_whole
+
+    target = small_disk / "run.rrd"
+    with pytest.raises(RecordingError) as full:
+        write_whole(target, _stuck_writer(b"x" * 65536, True), stall_s=0.5)  # type: ignore[arg-type]
+    assert full.value.errno == errno.ENOSPC and "no space left" in str(full.value)
+    assert sorted(p.name for p in small_disk.iterdir()) == []
+    roomy = tmp_path / "run.rrd"
+    with pytest.raises(RecordingError) as stalled:
+        write_whole(roomy, _stuck_writer(b"x" * 10, False), stall_s=0.5)  # type: ignore[arg-type]
+    assert stalled.value.errno == errno.ETIMEDOUT and "no progress for 0.5 s" in str(stalled.value)
+    assert not roomy.exists() and not [p for p in tmp_path.iterdir() if ".part" in p.name]
+
+
 def test_a_footer_that_does_not_fit_leaves_no_file(tmp_path: Path) -> None:
     """The data fit, the footer (the chunk manifest) does not: the SDK only logs that, and
     a file without a footer used to be renamed to its final name."""

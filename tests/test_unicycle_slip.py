@@ -67,7 +67,7 @@ def run_on(xml: str, tmp_path: Path) -> float:
     scn = unimoto.load_scenario(SCENARIO)
     plants = PlantCache()
     plants.get(
-        ("unicycle", scn.plant.timestep, scn.plant.mass_scale),
+        ("unicycle", scn.plant.timestep, scn.plant.mass_scale, ()),  # no road
         lambda: MujocoUnicyclePlant(timestep=scn.plant.timestep, xml_path=path),
     )
     out = harness_run(scenario=scn, out_dir=None, plants=plants)

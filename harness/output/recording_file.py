@@ -154,10 +154,19 @@ def write_whole(path: Path, fill: Callable[[Path], None], *, stall_s: float = ST
                 last_size, last_change = size, now
             elif now - last_change >= stall_s:
                 _give_up(worker)
+                free = _free_bytes(path.parent)
+                if free is not None and free < FULL_BELOW_BYTES:
+                    # A writer stuck on a full disk (it can block instead of failing).
+                    raise RecordingError(
+                        errno.ENOSPC,
+                        f"no space left on the device ({free} bytes free; the Rerun "
+                        f"writer made no progress for {stall_s:g} s)",
+                        str(path),
+                    )
                 raise RecordingError(
                     errno.ETIMEDOUT,
                     f"the Rerun writer made no progress for {stall_s:g} s "
-                    f"({max(size, 0)} bytes written; a stalled or full file system?)",
+                    f"({max(size, 0)} bytes written; a stalled file system?)",
                     str(path),
                 )
         if failure:
