@@ -171,7 +171,7 @@ def cmd_margin(args: argparse.Namespace) -> int:
             args.scenario, args.vary, lo, hi,
             seeds=[scn.seed + i for i in range(args.seeds)], tol=args.tol, ceilings=ceilings,
             overrides=args.set, jobs=args.jobs, backend=args.backend, stop=stop,
-            pool=args.pool, address=args.address, step=args.step,
+            pool=args.pool, address=args.address, step=args.step, smallest=args.smallest,
         )  # fmt: skip
     text = margin.table(m)
     print(text)
@@ -372,6 +372,12 @@ def make_parser() -> argparse.ArgumentParser:
         default=None,
         help="probe whole multiples of STEP only (a latency: the control period); "
         "the bracket is then margin and margin + STEP",
+    )
+    mg.add_argument(
+        "--smallest",
+        action="store_true",
+        help="the smallest value that survives (a key survival grows with: an ice "
+        "patch's mu); the bracket is margin passes, margin / (1 + tol) fails",
     )
     mg.add_argument(
         "--late-rmse",

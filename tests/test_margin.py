@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from unimoto.harness.batch.margin import as_json, find_margin
+from unimoto.harness.batch.margin import as_json, find_margin, table
 from unimoto.harness.cli import main
 from unimoto.models.errors import ScenarioError
 
@@ -52,6 +52,44 @@ def test_a_stepped_margin_probes_whole_periods_and_brackets_by_one_step() -> Non
     assert round(m.margin / step) == 20
     with pytest.raises(ScenarioError, match="--step"):
         find_margin("unicycle_latency", key, 0.015, 0.64, **kw)  # type: ignore[arg-type]
+
+
+def _threshold(monkeypatch: pytest.MonkeyPatch, survives: Any) -> list[float]:
+    """Runs replaced by a rule on the probed value: `survives(v)` (the search alone)."""
+    import unimoto.harness.batch.margin as mg
+
+    seen: list[float] = []
+
+    def fake(job: Any, calls: list[Any], jobs: int, stop: Any) -> list[dict[str, Any]]:
+        v = float(calls[0][1][-2].partition("=")[2])
+        seen.append(v)
+        return [{"status": "ok" if survives(v) else "fell", "late_rmse": {}} for _ in calls]
+
+    monkeypatch.setattr(mg, "run_all", fake)
+    return seen
+
+
+def test_the_smallest_survivor_is_bracketed_from_below(monkeypatch: pytest.MonkeyPatch) -> None:
+    """--smallest (an ice patch's mu: survival grows with it): margin passes, margin /
+    (1 + tol) fails, and the failure reported is the largest seen below the margin."""
+    seen = _threshold(monkeypatch, lambda v: v >= 0.137)
+    m = find_margin("unicycle_ice", "disturbance.perturbations.0.mu", 0.001, 1.0,
+                    seeds=[0], tol=0.1, smallest=True)  # fmt: skip
+    assert m.smallest and m.bracketed and m.monotone and m.margin is not None
+    assert m.margin >= 0.137 and m.margin / 1.1 < 0.137 * (1 + 1e-12)
+    assert m.above == max(v for v in seen if v < 0.137) and m.above < 0.137
+    assert m.margin / 1.1 == pytest.approx(min(seen, key=lambda v: abs(v - m.margin / 1.1)))
+    # With a step the probes are whole steps, and the answer 14 steps pass, 13 fail.
+    seen.clear()
+    m = find_margin("unicycle_latency", "disturbance.perturbations.0.delay", 0.01, 0.64,
+                    seeds=[0], step=0.01, smallest=True)  # fmt: skip
+    assert all(abs(v / 0.01 - round(v / 0.01)) < 1e-9 for v in seen) and m.bracketed
+    assert (round(m.margin / 0.01), round(m.above / 0.01)) == (14, 13)  # type: ignore[operator]
+    assert "margin: 0.14 passes, 0.13 fails" in table(m)
+    _threshold(monkeypatch, lambda v: True)
+    low = find_margin("unicycle_ice", "disturbance.perturbations.0.mu", 0.001, 1.0,
+                      seeds=[0], smallest=True)  # fmt: skip
+    assert low.margin == 0.001 and low.above is None and "at most 0.001" in table(low)
 
 
 def test_margin_refuses_a_key_the_scenario_has_not(tmp_path: Path) -> None:

@@ -10,9 +10,12 @@ search assumes survival is monotone in v (it holds below the margin, fails above
 
 It ends by running lo (1 + tol) itself, so the answer is a checked bracket: the margin
 passes and margin (1 + tol) fails; `above` is the lowest value seen to fail, at most
-margin (1 + tol). With a step S (a key that takes whole multiples of S
-only, such as a latency in control periods) every probe is k S: the bisection runs on
-k, and the bracket is k S passes, (k + 1) S fails. A probe above a failure that passes
+margin (1 + tol). With a step S (a key that takes whole multiples of S only, such as a
+latency in control periods) every probe is k S: the bisection runs on k, and the
+bracket is k S passes, (k + 1) S fails. `smallest` searches for the smallest value that
+survives instead (survival grows with the key: an ice patch's mu), the same search on
+the mirrored axis 1 / v (-k with a step): the bracket is then margin passes and
+margin / (1 + tol) fails. A probe above a failure that passes
 again is reported (`monotone: false`). The seeds of one value run on the batch pool
 (workers.run_all); the values one after another. Every decision depends on the runs'
 figures only, so the same command gives the same table.
@@ -21,7 +24,7 @@ figures only, so the same command gives the same table.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,7 +47,9 @@ class Probe:
 @dataclass(frozen=True)
 class Margin:
     """The answer: margin (None: even LO fails), above (the failing value, None: HI passes),
-    whether the bracket margin / margin (1 + tol) was checked, and every probe in order."""
+    whether the bracket margin / margin (1 + tol) was checked, and every probe in order.
+    smallest: the search for the smallest survivor, where `above` is the failure below
+    the margin (None: LO passes; margin None: even HI fails)."""
 
     key: str
     lo: float
@@ -56,6 +61,7 @@ class Margin:
     monotone: bool
     probes: list[Probe] = field(default_factory=list)
     step: float | None = None
+    smallest: bool = False
 
     @property
     def bracketed(self) -> bool:
@@ -63,6 +69,10 @@ class Margin:
         run."""
         if self.margin is None or self.above is None or not self.monotone:
             return False
+        if self.smallest:  # above: the failure below the margin
+            if self.step is not None:
+                return self.above >= self.margin - self.step * (1.0 + 1e-9)
+            return self.above >= self.margin / (1.0 + self.tol) * (1.0 - 1e-12)
         if self.step is not None:
             return self.above <= self.margin + self.step * (1.0 + 1e-9)
         return self.above <= self.margin * (1.0 + self.tol) * (1.0 + 1e-12)
@@ -118,13 +128,17 @@ def find_margin(
     pool: str = "local",
     address: str | None = None,
     step: float | None = None,
+    smallest: bool = False,
 ) -> Margin:
     """The margin of `key` in [lo, hi] (0 <= lo < hi; see the module's text). pool: the
     seeds of a probe on local processes (`jobs` of them) or as Ray tasks (`jobs` CPUs of
     a local Ray, or the cluster at `address`): the same runs, the same table. step: every
-    probe a whole multiple of it (lo and hi must be)."""
+    probe a whole multiple of it (lo and hi must be). smallest: the smallest value that
+    survives instead (survival grows with the key: a friction), lo > 0 without a step."""
     if not (0.0 <= lo < hi) or tol <= 0.0:
         raise ScenarioError(f"--range {lo:g} {hi:g} --tol {tol:g}: need 0 <= LO < HI, TOL > 0")
+    if smallest and step is None and lo <= 0.0:
+        raise ScenarioError(f"--range {lo:g} {hi:g} --smallest: need LO > 0 (or a --step)")
     if step is not None:
         if not step > 0.0 or not all(_whole(v / step) for v in (lo, hi)):
             raise ScenarioError(
@@ -167,12 +181,35 @@ def find_margin(
         return ok
 
     def answer(margin: float | None, above: float | None, monotone: bool = True) -> Margin:
-        return Margin(key, lo, hi, tol, tuple(seeds), margin, above, monotone, probes, step)
+        return Margin(key, lo, hi, tol, tuple(seeds), margin, above, monotone, probes, step,
+                      smallest)  # fmt: skip
 
+    if not smallest:
+        return answer(*_largest(survives, lo, hi, tol, step, max_probes))
+    # The smallest survivor: the largest one on the mirrored axis, u = 1 / v (k -> -k
+    # with a step), the probes run at v as ever.
+    if step is not None:
+        m, f, mono = _largest(lambda u: survives(-u), -hi, -lo, tol, step, max_probes)
+        return answer(None if m is None else -m, None if f is None else -f, mono)
+    m, f, mono = _largest(lambda u: survives(1.0 / u), 1.0 / hi, 1.0 / lo, tol, None,
+                          max_probes)  # fmt: skip
+    return answer(None if m is None else 1.0 / m, None if f is None else 1.0 / f, mono)
+
+
+def _largest(
+    survives: Callable[[float], bool],
+    lo: float,
+    hi: float,
+    tol: float,
+    step: float | None,
+    max_probes: int,
+) -> tuple[float | None, float | None, bool]:
+    """(margin, lowest failure seen, monotone) of the largest survivor in [lo, hi] (the
+    module's text); lo may be negative with a step (the mirrored axis)."""
     if not survives(lo):
-        return answer(None, lo)
+        return None, lo, True
     if survives(hi):
-        return answer(hi, None)
+        return hi, None, True
     if step is not None:
         ka, kb = round(lo / step), round(hi / step)  # ka survives, kb fails
         while kb > ka + 1:
@@ -181,22 +218,22 @@ def find_margin(
                 ka = k
             else:
                 kb = k
-        return answer(ka * step, kb * step)
+        return ka * step, kb * step, True
     a, b = lo, hi  # a survives, b fails
     for _ in range(max_probes):
         if a > 0.0 and b <= a * (1.0 + tol):
             edge = a * (1.0 + tol)  # >= b: it fails unless survival is not monotone
             if survives(edge):
-                return answer(a, b, monotone=False)
-            return answer(a, b)  # b, the lowest failure seen, is at most edge
+                return a, b, False
+            return a, b, True  # b, the lowest failure seen, is at most edge
         if a == 0.0 and b <= tol:  # zero passes, b <= tol fails: the margin is zero
-            return answer(0.0, b)
+            return 0.0, b, True
         v = math.sqrt(a * b) if a > 0.0 else 0.5 * (a + b)
         if survives(v):
             a = v
         else:
             b = v
-    return answer(a, b)
+    return a, b, True
 
 
 def _whole(x: float) -> bool:
@@ -220,8 +257,12 @@ def table(m: Margin) -> str:
         )
         rows.append(f"{p.value:>14.6g}  {'yes' if p.survived else 'no':>8}  "
                     f"{' '.join(p.statuses)}{late}")  # fmt: skip
-    if m.margin is None:
+    if m.margin is None and m.smallest:
+        rows.append(f"margin: above {m.hi:g} (the range's high end fails)")
+    elif m.margin is None:
         rows.append(f"margin: below {m.lo:g} (the range's low end fails)")
+    elif m.above is None and m.smallest:
+        rows.append(f"margin: at most {m.lo:g} (the range's low end passes)")
     elif m.above is None:
         rows.append(f"margin: at least {m.hi:g} (the range's high end passes)")
     else:
@@ -239,6 +280,7 @@ def as_json(m: Margin) -> dict[str, Any]:
         "range": [m.lo, m.hi],
         "tol": m.tol,
         "step": m.step,
+        "smallest": m.smallest,
         "seeds": list(m.seeds),
         "margin": m.margin,
         "above": m.above,
