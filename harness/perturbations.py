@@ -11,7 +11,7 @@ Everything random is drawn here, before the run, each perturbation from its own 
 - sensor_latency, dropout, outliers, sensor_bias: the sensors' record
   (harness/pipeline/stages.py `Sensors`: lag, buf, drop, extra), read by the `measure`
   kernel; a bias is its offset in `extra` over its window, an outlier its +-size there.
-- bump, ice: geoms of the MuJoCo plant's road (harness/road.py), placed on the reference
+- bump, roughness, ice: the MuJoCo plant's road (harness/plants/road.py), placed on the reference
   path when the run is built.
 - actuator_latency, actuator_stuck, actuator_weak: the run's record (stages.py `Run`:
   act_lag, act_gain, act_stuck), read by the `advance` kernel (`applied_input`).
@@ -42,6 +42,7 @@ from unimoto.harness.scenario import (
     OutliersConfig,
     Perturbation,
     PushConfig,
+    RoughnessConfig,
     Scenario,
     SensorBiasConfig,
     SensorLatencyConfig,
@@ -204,12 +205,13 @@ def sensor_faults(
 
 def describe(scn: Scenario, placed: Sequence[RoadGeom] = ()) -> list[dict[str, Any]]:
     """Each perturbation with its parameters (the metrics JSON's `perturbations`); a road
-    feature also with where `road` placed it (`placed`: x, y [m], heading [rad])."""
+    feature also with where `road` placed it (`placed`: x, y [m], heading [rad]; a rough
+    stretch's first bump), and a rough stretch with its bumps' `heights` [m]."""
     where = {g.name: g for g in placed}
     out = []
     for i, p in enumerate(scn.disturbance.perturbations):
         d = p.model_dump()
-        g = where.get(f"road_{i}")
+        g = where.get(f"road_{i}", where.get(f"road_{i}_0"))  # a rough stretch: its first
         if g is not None:
             # The crest (bump) or the start (ice) on the path, and the path's heading there.
             x, y = g.pos[0], g.pos[1]
@@ -217,7 +219,10 @@ def describe(scn: Scenario, placed: Sequence[RoadGeom] = ()) -> list[dict[str, A
                 x -= g.size[0] * math.cos(g.heading)
                 y -= g.size[0] * math.sin(g.heading)
             d["placed"] = {"x": x, "y": y, "heading": g.heading}
-        random = isinstance(p, DropoutConfig | OutliersConfig) or (
+        if isinstance(p, RoughnessConfig):  # the heights drawn: each bump's crest
+            bumps = [b for b in placed if b.name.startswith(f"road_{i}_")]
+            d["heights"] = [b.pos[2] + b.size[0] for b in bumps]
+        random = isinstance(p, DropoutConfig | OutliersConfig | RoughnessConfig) or (
             isinstance(p, GustConfig) and p.shape == "random"
         )
         d["stream"] = BASE_STREAMS + i if random else None
@@ -258,18 +263,21 @@ def actuator_faults(
 
 
 def road(scn: Scenario, ref: Reference, *, where: str = "") -> tuple[RoadGeom, ...]:
-    """The scenario's bumps and ice patches placed on the path `ref` traces over the run
-    (harness/plants/road.py). A feature whose `at` is past the path's end is refused
-    (ScenarioError naming `where`, the scenario's file, and the field)."""
+    """The scenario's bumps, rough stretches and ice patches placed on the path `ref`
+    traces over the run (harness/plants/road.py); a rough stretch's heights drawn from its
+    own stream. A feature whose `at` is past the path's end is refused (ScenarioError
+    naming `where`, the scenario's file, and the field)."""
+    perts = scn.disturbance.perturbations
     feats = [
         (i, p)
-        for i, p in enumerate(scn.disturbance.perturbations)
-        if isinstance(p, BumpConfig | IceConfig)
+        for i, p in enumerate(perts)
+        if isinstance(p, BumpConfig | RoughnessConfig | IceConfig)
     ]
     if not feats:
         return ()
     s, xy = path_length(ref, scn.duration, 1.0 / scn.controller.rate_hz)
-    out = []
+    seeds = streams(scn.seed, len(perts))[BASE_STREAMS:]
+    out: list[RoadGeom] = []
     for i, p in feats:
         if p.at > s[-1]:
             key = f"disturbance.perturbations.{i}.at"
@@ -277,11 +285,25 @@ def road(scn: Scenario, ref: Reference, *, where: str = "") -> tuple[RoadGeom, .
                 f"{where + ': ' if where else ''}{key}: {p.at:g} m is off the map: the "
                 f"reference path is {s[-1]:.4g} m long over the run's {scn.duration:g} s"
             )
-        x, y, heading = point_at(s, xy, p.at)
         name = f"road_{i}"
         if isinstance(p, BumpConfig):
+            x, y, heading = point_at(s, xy, p.at)
             kw = dict(height=p.height, length=p.length, width=p.width)
             out.append(bump_geom(name, x, y, heading, **kw))
+        elif isinstance(p, RoughnessConfig):
+            for j, h in enumerate(roughness_heights(p, seeds[i])):
+                x, y, heading = point_at(s, xy, min(p.at + (j + 0.5) * p.wavelength, s[-1]))
+                kw = dict(height=h, length=p.wavelength, width=p.width)
+                out.append(bump_geom(f"{name}_{j}", x, y, heading, **kw))
         else:
+            x, y, heading = point_at(s, xy, p.at)
             out.append(ice_geom(name, x, y, heading, length=p.length, width=p.width, mu=p.mu))
     return tuple(out)
+
+
+def roughness_heights(p: RoughnessConfig, seq: np.random.SeedSequence) -> FloatArray:
+    """The heights [m] of a rough stretch's bumps (RoughnessConfig's text), from its own
+    stream `seq`."""
+    n = math.floor(p.length / p.wavelength + 1e-9)
+    u = np.random.default_rng(seq).random(n)
+    return p.amplitude * (0.05 + 0.95 * u)

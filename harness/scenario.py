@@ -576,6 +576,26 @@ class BumpConfig(_RoadFeature):
     length: Num = Field(1.0, gt=0.0, le=100.0)
 
 
+class RoughnessConfig(_RoadFeature):
+    """Seeded random roughness over `length` from `at` on: bumps of chord `wavelength`
+    side by side along the path, bump j of height amplitude (0.05 + 0.95 u_j), u_j
+    uniform on [0, 1) from its own stream (harness/plants/road.py)."""
+
+    kind: Literal["roughness"]
+    amplitude: Num = Field(gt=0.0, le=0.2)
+    """The largest bump's height [m]."""
+    wavelength: Num = Field(gt=0.0, le=10.0)
+    """[m]: each bump's chord along the path (the stretch holds length // wavelength)."""
+    length: Num = Field(5.0, gt=0.0, le=100.0)
+
+    @model_validator(mode="after")
+    def _count(self) -> RoughnessConfig:
+        n = math.floor(self.length / self.wavelength + 1e-9)
+        if not 1 <= n <= 1000:
+            raise ValueError(f"length / wavelength gives {n} bumps; the stretch takes 1 to 1000")
+        return self
+
+
 class IceConfig(_RoadFeature):
     """A patch of low-friction ground from `at` to `at` + length along the path, 1 mm thick
     (harness/road.py), with sliding friction mu (the ground's: 1)."""
@@ -629,6 +649,7 @@ Perturbation = Annotated[
     | OutliersConfig
     | SensorBiasConfig
     | BumpConfig
+    | RoughnessConfig
     | IceConfig
     | ActuatorLatencyConfig
     | ActuatorStuckConfig
@@ -637,7 +658,7 @@ Perturbation = Annotated[
 ]
 ACTUATOR_KINDS = ("actuator_latency", "actuator_stuck", "actuator_weak")
 SENSOR_KINDS = ("sensor_latency", "dropout", "outliers", "sensor_bias")
-ROAD_KINDS = ("bump", "ice")
+ROAD_KINDS = ("bump", "roughness", "ice")
 PERTURBATION_KINDS = ("push", "gust", *SENSOR_KINDS, *ROAD_KINDS, *ACTUATOR_KINDS)
 # The kinds a plant takes: the model plant has no bodies to push and no road.
 PLANT_KINDS = {

@@ -1,7 +1,8 @@
 # The road under the motorcycle (issue 20): the lane change of motorcycle_push (5 m/s,
-# H-infinity control on the H-infinity Kalman filter) over a 3 cm bump 20 m along the path
-# and a 5 m ice patch (mu 0.3, the ground's 1) from 40 m on, placed on the reference path
-# (harness/plants/road.py); the metrics' perturbations say where each landed.
+# H-infinity control on the H-infinity Kalman filter) over a 3 cm bump 20 m along the path,
+# a 5 m ice patch (mu 0.3, the ground's 1) from 40 m on, and 10 m of seeded random
+# roughness (bumps of 0.5 m chord, up to 2 cm high) from 60 m on, placed on the reference
+# path (harness/plants/road.py); the metrics' perturbations say where each landed.
 vehicle: motorcycle
 duration: 20
 seed: 0
@@ -19,3 +20,4 @@ disturbance:
   perturbations:
     - {kind: bump, at: 20.0, height: 0.03, length: 0.5}
     - {kind: ice, at: 40.0, length: 5.0, mu: 0.3}
+    - {kind: roughness, at: 60.0, length: 10.0, wavelength: 0.5, amplitude: 0.02}

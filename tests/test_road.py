@@ -113,6 +113,11 @@ def test_on_ice_the_robots_tyres_slip_and_its_caster_stays_frictionless() -> Non
         ("[{kind: ice, at: 3, length: 2, mu: 1.5}]", "disturbance.perturbations.0.mu", "1"),
         ("[{kind: bump, at: 3, height: 0}]", "disturbance.perturbations.0.height", "0"),
         ("[{kind: sensor_bias, offset: 0.1, start: 0.005}]", "perturbations.0.start", "whole"),
+        (
+            "[{kind: roughness, at: 3, length: 0.1, wavelength: 0.3, amplitude: 0.01}]",
+            "disturbance.perturbations.0",
+            "0 bumps",
+        ),
         ("[{kind: sensor_bias, offset: 0.1, channels: [v]}]", "perturbations.0.channels", "v"),
     ],
 )
@@ -171,3 +176,33 @@ def test_the_recording_draws_the_road(tmp_path: Path) -> None:
     (b,) = read_static(rrd, "/world/static/road_1", "Transform3D:translation")
     (half,) = read_static(rrd, "/world/static/road_1", "Boxes3D:half_sizes")
     assert b[0] - half[0] == pytest.approx(5.0, abs=1e-3) and half[0] == pytest.approx(1.0)
+
+
+ROUGH = "{kind: roughness, at: 3.0, length: 1.5, wavelength: 0.3, amplitude: 0.02, width: 1.0}"
+
+
+def test_a_rough_stretch_is_seeded_its_own_stream_and_raises_the_wheel_by_its_top() -> None:
+    """Five bumps of chord 0.3 m side by side, heights in [0.05, 1] x amplitude from the
+    stretch's own stream (child 3 + i of the seed's SeedSequence, whatever comes before
+    it); a slow wheel over them rises by the highest (5 %; measured 1.0001)."""
+    from unimoto.harness import perturbations
+    from unimoto.harness.build import build
+
+    def heights(overrides: list[str]) -> np.ndarray:
+        scn = load_named("unicycle_circle", [*SLOW, *overrides])
+        road = perturbations.road(scn, build(scn).reference)
+        return np.array([g.pos[2] + g.size[0] for g in road if g.name.startswith("road_1_")])
+
+    after_gust = heights([f"disturbance.perturbations=[{{kind: gust, body: chassis}}, {ROUGH}]"])
+    after_bump = heights([f"disturbance.perturbations=[{BUMP}, {ROUGH}]"])
+    other_seed = heights(["seed=5", f"disturbance.perturbations=[{BUMP}, {ROUGH}]"])
+    assert len(after_gust) == 5 and np.array_equal(after_gust, after_bump)
+    assert not np.array_equal(after_bump, other_seed)
+    assert np.all((after_gust >= 0.05 * 0.02 - 1e-15) & (after_gust <= 0.02))
+    flat = unimoto.run("unicycle_circle", overrides=SLOW, backend="interpreted")
+    over = [*SLOW, f"disturbance.perturbations=[{ROUGH}]"]
+    rough = unimoto.run("unicycle_circle", overrides=over, backend="interpreted")
+    top = max(rough.metrics["perturbations"][0]["heights"])
+    for wheel in (1, 2):
+        rise = rough.arrays["body_pos"][:, wheel, 2] - flat.arrays["body_pos"][:, wheel, 2]
+        assert rise.max() == pytest.approx(top, rel=0.05)

@@ -11,6 +11,9 @@ heading there.
   R = (L^2 / 4 + h^2) / (2 h), its axis R - h below the ground, so that it stands h above
   the ground over a chord of length L. A wheel rolling slowly over its crest rises by h
   (tests/test_road.py). Its contact parameters are the ground's.
+- roughness (amplitude a, wavelength l, over `length`): such bumps side by side, each of
+  chord l, their heights drawn (harness/perturbations.py) from the stretch's own stream.
+  A pothole is not offered: it cannot be a geom on the plane.
 - ice (mu, length L from `at` on, width w): a region of the ground where the tyres'
   sliding friction is mu. A geom laid on the plane does not do it: a box under an
   ellipsoid tyre goes through MuJoCo's general convex collision, whose contact comes and
@@ -22,7 +25,8 @@ heading there.
   its wheel centre stands over the patch (to the ground's mu elsewhere). The patch is drawn
   as a thin box that collides with nothing (ICE_DRAWN).
 
-Road geoms are named road_<i> (i: the perturbation's index) and count as ground for the
+Road geoms are named road_<i> (i: the perturbation's index; road_<i>_<j> a rough
+stretch's bumps) and count as ground for the
 plants' forbidden-contact test. `switched_off` disables their collisions while a plant
 settles or is identified at the origin, so that those do not depend on the road.
 """
