@@ -26,7 +26,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy.signal import lfilter
 
 from unimoto.harness.pipeline.stages import Sensors
 from unimoto.harness.plants.forces import Forces
@@ -77,6 +76,10 @@ def gust_profile(p: GustConfig, n: int, h: float, seq: np.random.SeedSequence) -
         return np.ones(n)
     if p.shape == "sine":
         return np.sin(2.0 * np.pi * p.frequency * h * np.arange(n))
+    # Here, not at the top: scipy.signal costs about half a second to import, and only a
+    # random gust needs it (every run imports this module).
+    from scipy.signal import lfilter
+
     w = np.random.default_rng(seq).standard_normal(n)
     if n == 0:
         return w

@@ -24,7 +24,6 @@ from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
-from scipy.optimize import brentq
 
 from unimoto.models.base import MOTORCYCLE, FloatArray, Model
 from unimoto.models.kernel import kernel
@@ -236,6 +235,9 @@ def lean_for_turn(sigma: float, v: float, p: MotorcycleParams) -> float:
     # bracket. With theta = |phi| it reads
     # -g sin(theta) + cos(theta) (1 + kappa - h |sigma| sin(theta)) |k|,
     # strictly decreasing while the last bracket is positive and negative beyond: one root.
+    from scipy.optimize import brentq  # here: scipy.optimize is slow to import, and a
+    # unicycle run, which imports this module too, never needs it
+
     root = brentq(lean_residual, 0.0, sign * 0.5 * np.pi, args=(sigma, v, p), xtol=1e-15)
     return float(root)
 
