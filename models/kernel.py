@@ -12,7 +12,7 @@ MuJoCo by address, the clock) a primitive has one name and two implementations
 (models/primitives.py): numba's `overload` picks the compiled one inside an entry.
 
 The disk cache (numba's `cache=True`) lives in a user cache folder, one sub-folder per
-hash of the package's sources (`sources_hash`): numba checks only the stamp of the file
+hash of the package's sources (models/numba_env.py): numba checks only the stamp of the file
 of the function it loads, not the files of the kernels compiled into it, so a change
 anywhere starts a fresh folder. The folder does not depend on where the package is
 installed (models/cache.py), so a second install of the same sources loads it.
@@ -20,13 +20,10 @@ installed (models/cache.py), so a second install of the same sources loads it.
 
 from __future__ import annotations
 
-import hashlib
-import os
 import sys
 import threading
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any, Literal, TypeVar
 
 Backend = Literal["compiled", "interpreted"]
@@ -39,62 +36,9 @@ BACKEND_CHOICES: tuple[BackendChoice, ...] = ("auto", "compiled", "interpreted")
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-# The folders that hold kernels (relative to the folder that holds models/, ...).
-SOURCE_FOLDERS = (
-    "models",
-    "controllers",
-    "estimators",
-    "harness/plants",
-    "harness/pipeline",
-    "harness/gym",
-)
-
-
-def user_cache_dir() -> Path:
-    """$XDG_CACHE_HOME/unimoto/numba, or ~/.cache/unimoto/numba."""
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "unimoto" / "numba"
-
-
-def package_root() -> Path:
-    """The folder holding models/, controllers/, ... (the source tree or the install)."""
-    return Path(__file__).resolve().parents[1]
-
-
-def sources_hash() -> str:
-    """A short hash of every source file of the folders that hold kernels (their names and
-    bytes)."""
-    root = package_root()
-    h = hashlib.sha256()
-    for folder in SOURCE_FOLDERS:
-        base = root / folder
-        if not base.is_dir():
-            continue
-        for f in sorted(base.rglob("*.py")):
-            h.update(f.relative_to(root).as_posix().encode())
-            h.update(f.read_bytes())
-    return h.hexdigest()[:16]
-
-
-# LLVM's optimization level for the compiled entries. Level 1 compiles the Riccati solver
-# about 5x faster than numba's default 3 (measured: 38 s against 193 s for riccati.SOLVE on
-# the 2-core machine) and runs it as fast; neither level reassociates floating point
-# (numba sets no fast-math flags here), so both give the same numbers.
-OPT_LEVEL = "1"
-
-
-def _choose_cache_dir() -> None:
-    """NUMBA_OPT and NUMBA_CACHE_DIR (read when numba is imported) unless the user set them;
-    the cache folder is named by the sources' hash and the optimization level."""
-    os.environ.setdefault("NUMBA_OPT", OPT_LEVEL)
-    if "NUMBA_CACHE_DIR" not in os.environ:
-        name = f"{sources_hash()}-o{os.environ['NUMBA_OPT']}"
-        os.environ["NUMBA_CACHE_DIR"] = str(user_cache_dir() / name)
-
-
-_choose_cache_dir()
-
-import numba  # noqa: E402  (after NUMBA_CACHE_DIR)
+# numba's cache folder and optimization level were set when the models package was
+# imported (models/numba_env.py), before anything imported numba.
+import numba  # noqa: E402
 from numba.extending import register_jitable  # noqa: E402
 
 from unimoto.models import cache as _cache  # noqa: E402
