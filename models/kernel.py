@@ -125,13 +125,31 @@ class Entry:
             return True
         try:
             cres = jit._cache.load_overload(sig, jit.targetctx)
-        except Exception:  # noqa: BLE001  (an unreadable cache file: not there)
+        except Exception as exc:  # noqa: BLE001  (a truncated or corrupted cache file)
+            self._forget_cache(jit, exc)
             return False
         if cres is None:
             return False
         jit.targetctx.insert_user_function(cres.entry_point, cres.fndesc, [cres.library])
         jit.add_overload(cres)
         return True
+
+    def _forget_cache(self, jit: Any, exc: BaseException) -> None:
+        """An unreadable cache entry: say so in one line, and empty its index (numba's
+        own compile would read it again and raise), or, where the folder cannot be
+        written, compile without the disk cache."""
+        print(
+            f"unimoto: the compiled-code cache of {self.name} is unreadable "
+            f"({type(exc).__name__}); compiling it again",
+            file=sys.stderr,
+            flush=True,
+        )
+        try:
+            jit._cache.flush()
+        except OSError:
+            from numba.core.caching import NullCache
+
+            jit._cache = NullCache()
 
     def compile(self, *args: Any) -> None:
         """Load (from the disk cache) or compile the entry for these arguments without

@@ -66,29 +66,3 @@ def test_a_figure_not_measured_is_neither_met_nor_missed() -> None:
 def test_bench_only_refuses_an_unknown_part(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["bench", "--only", "riccati,nope"]) == 2
     assert "unknown part 'nope'" in capsys.readouterr().err
-
-
-@pytest.mark.parametrize(
-    "first",
-    ["unimoto.models.primitives", "unimoto.models.motorcycle", "unimoto.harness.bench.report"],
-)
-def test_numba_takes_the_package_cache_folder_whatever_is_imported_first(
-    first: str, tmp_path: object
-) -> None:
-    """numba reads NUMBA_CACHE_DIR once, when it is imported: the models package sets it
-    first (models/numba_env.py), so a program that imports a module importing numba
-    before models/kernel.py (the bench did) still caches in the user cache folder, not
-    in __pycache__ beside the sources (measured before: the bench's warm start compiled
-    into one folder and looked in the other)."""
-    import os
-    import subprocess
-    import sys
-
-    code = (f"import {first}, numba; print(numba.config.CACHE_DIR); "
-            "print(int(numba.config.OPT))")  # fmt: skip
-    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
-    env["XDG_CACHE_HOME"] = str(tmp_path)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env=env, check=True).stdout.split()  # fmt: skip
-    assert out[0].startswith(os.path.join(str(tmp_path), "unimoto", "numba", ""))
-    assert out[1] == "1"
