@@ -823,19 +823,13 @@ def check_perturbations(scn: Scenario) -> None:
                     f"{key}.body: {p.body!r} is not a body of the {scn.vehicle} "
                     f"({', '.join(BODIES[scn.vehicle])})"
                 )
-            _steps(p.start, h, f"{key}.start", "physics steps plant.timestep")
-            if p.duration is not None:
-                _steps(p.duration, h, f"{key}.duration", "physics steps plant.timestep")
-            if p.start >= scn.duration - _EXACT:
-                raise ValueError(
-                    f"{key}.start: {p.start:g} s is not before the run's end ({scn.duration:g} s)"
-                )
+            _check_window(p.start, p.duration, h, key, "physics steps plant.timestep", scn)
             continue
         if isinstance(p, _ActuatorFault):
             _check_actuator_fault(scn, p, key, period)
             continue
         if isinstance(p, _RoadFeature):
-            continue  # placed on the path, and checked there, by harness/road.py
+            continue  # placed on the path, and checked there (perturbations.road)
         if not measured:
             raise ValueError(
                 f"{key}.kind: a {p.kind} acts on the estimator's measured states; this "
@@ -849,13 +843,7 @@ def check_perturbations(scn: Scenario) -> None:
         if isinstance(p, SensorLatencyConfig):
             _check_delay(p.delay, period, f"{key}.delay", scn.duration)
         if isinstance(p, SensorBiasConfig):
-            _steps(p.start, period, f"{key}.start", "control periods")
-            if p.duration is not None:
-                _steps(p.duration, period, f"{key}.duration", "control periods")
-            if p.start >= scn.duration - _EXACT:
-                raise ValueError(
-                    f"{key}.start: {p.start:g} s is not before the run's end ({scn.duration:g} s)"
-                )
+            _check_window(p.start, p.duration, period, key, "control periods", scn)
         if isinstance(p, DropoutConfig):
             for j, (start, length) in enumerate(p.windows):
                 _steps(start, period, f"{key}.windows.{j}.0", "control periods")
@@ -867,6 +855,21 @@ def check_perturbations(scn: Scenario) -> None:
                         f"{key}.windows.{j}.0: {start:g} s is not before the run's end "
                         f"({scn.duration:g} s)"
                     )
+
+
+def _check_window(
+    start: float, duration: float | None, period: float, key: str, unit: str, scn: Scenario
+) -> None:
+    """ValueError unless a perturbation's [start, start + duration) is whole `unit`s of
+    `period` and starts before the run's end (key: the perturbation's, e.g.
+    disturbance.perturbations.0)."""
+    _steps(start, period, f"{key}.start", unit)
+    if duration is not None:
+        _steps(duration, period, f"{key}.duration", unit)
+    if start >= scn.duration - _EXACT:
+        raise ValueError(
+            f"{key}.start: {start:g} s is not before the run's end ({scn.duration:g} s)"
+        )
 
 
 def _check_delay(delay: float, period: float, key: str, duration: float) -> None:
@@ -890,13 +893,7 @@ def _check_actuator_fault(scn: Scenario, p: _ActuatorFault, key: str, period: fl
         _check_delay(p.delay, period, f"{key}.delay", scn.duration)
         return
     assert isinstance(p, _ActuatorWindow)
-    _steps(p.start, period, f"{key}.start", "control periods")
-    if p.duration is not None:
-        _steps(p.duration, period, f"{key}.duration", "control periods")
-    if p.start >= scn.duration - _EXACT:
-        raise ValueError(
-            f"{key}.start: {p.start:g} s is not before the run's end ({scn.duration:g} s)"
-        )
+    _check_window(p.start, p.duration, period, key, "control periods", scn)
 
 
 def check_sensor_rates(rates: list[float], control_rate_hz: float, duration: float) -> None:
