@@ -15,15 +15,14 @@ heading there.
   chord l, their heights drawn (harness/perturbations.py) from the stretch's own stream.
   A pothole is not offered: it cannot be a geom on the plane.
 - ice (mu, length L from `at` on, width w): a region of the ground where the tyres'
-  sliding friction is mu. A geom laid on the plane does not do it: a box under an
-  ellipsoid tyre goes through MuJoCo's general convex collision, whose contact comes and
-  goes from one physics step to the next (measured: the robot's tyres in contact 3 steps
-  in 7, hopping), where the plane's analytic one holds. So the patch is not a collider:
-  the tyres carry priority 1 (assets/mjcf), which makes their friction the contact's (the
-  ground's values otherwise, so nothing changes off the ice), and `apply_ice`, called
-  before every physics step, sets each tyre's sliding friction to the patch's mu while
-  its wheel centre stands over the patch (to the ground's mu elsewhere). The patch is drawn
-  as a thin box that collides with nothing (ICE_DRAWN).
+  sliding friction is mu. It is not a geom to collide with: a box laid on the plane must
+  stand above it (1 mm was tried) for a tyre to touch it alone, which puts a step at its
+  edges and sends the tyre's contact through MuJoCo's general convex collision in place of
+  the plane's analytic one. So the tyres carry priority 1 (assets/mjcf), which makes their
+  friction the contact's (the ground's values otherwise, so nothing changes off the ice),
+  and `apply_ice`, called before every physics step, sets each tyre's sliding friction to
+  the patch's mu while its wheel centre stands over the patch (to the ground's mu
+  elsewhere). The patch is drawn as a thin box that collides with nothing (ICE_DRAWN).
 
 Road geoms are named road_<i> (i: the perturbation's index; road_<i>_<j> a rough
 stretch's bumps) and count as ground for the
