@@ -54,6 +54,8 @@ class Setup:
     controller: Controller
     sensors: Sensors | None
     estimator: Estimator | None
+    road: tuple[RoadGeom, ...] = ()
+    """The MuJoCo plant's road, as placed on the reference path (perturbations.road)."""
 
 
 class FeedforwardOnly:
@@ -294,4 +296,4 @@ def build(scn: Scenario, plants: PlantCache | None = None, *, source: str = "") 
     if not isinstance(ec, NoEstimatorConfig):
         sensors = Sensors.build(model, ec.measure, ec.noise_std, ec.rate_hz, scn.controller.rate_hz)
         estimator = build_estimator(scn, model, sensors, source=source)
-    return Setup(model, plant, reference, controller, sensors, estimator)
+    return Setup(model, plant, reference, controller, sensors, estimator, road)

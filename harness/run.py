@@ -342,11 +342,7 @@ def _metrics(
         # Each injected perturbation with its parameters (a list only where there are any,
         # so older runs' JSON keeps its keys); the pushes' d(t) is the .npz's d_wrench.
         **(
-            {
-                "perturbations": perturbations.describe(
-                    scenario, perturbations.road(scenario, setup.reference)
-                )
-            }
+            {"perturbations": perturbations.describe(scenario, setup.road)}
             if scenario.disturbance.perturbations
             else {}
         ),

@@ -39,6 +39,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 # numba's cache folder and optimization level were set when the models package was
 # imported (models/numba_env.py), before anything imported numba.
 import numba  # noqa: E402
+from numba.core.caching import NullCache  # noqa: E402
 from numba.extending import register_jitable  # noqa: E402
 
 from unimoto.models import cache as _cache  # noqa: E402
@@ -147,8 +148,6 @@ class Entry:
         try:
             jit._cache.flush()
         except OSError:
-            from numba.core.caching import NullCache
-
             jit._cache = NullCache()
 
     def compile(self, *args: Any) -> None:

@@ -185,12 +185,11 @@ def test_a_rough_stretch_is_seeded_its_own_stream_and_raises_the_wheel_by_its_to
     """Five bumps of chord 0.3 m side by side, heights in [0.05, 1] x amplitude from the
     stretch's own stream (child 3 + i of the seed's SeedSequence, whatever comes before
     it); a slow wheel over them rises by the highest (5 %; measured 1.0001)."""
-    from unimoto.harness import perturbations
     from unimoto.harness.build import build
 
     def heights(overrides: list[str]) -> np.ndarray:
         scn = load_named("unicycle_circle", [*SLOW, *overrides])
-        road = perturbations.road(scn, build(scn).reference)
+        road = build(scn).road
         return np.array([g.pos[2] + g.size[0] for g in road if g.name.startswith("road_1_")])
 
     after_gust = heights([f"disturbance.perturbations=[{{kind: gust, body: chassis}}, {ROUGH}]"])
