@@ -51,3 +51,17 @@ def quiet_ray(monkeypatch: pytest.MonkeyPatch) -> Any:
     yield ray
     if ray.is_initialized():  # the sweep shuts its own Ray down; make sure of it
         ray.shutdown()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """No background compile from the tests' in-process runs.
+
+    A cold `unimoto run` on the auto backend starts a detached process that compiles its
+    step (harness/pipeline/warm.py): a core and about 1 GB for minutes, which would compete
+    with the test workers and outlive the session. The tests that start the command line as
+    a subprocess set CI=true, which starts none; the ones that call
+    `unimoto.harness.cli.main` in this process (test_fuzz.py, test_cli.py) get the same here.
+    """
+    from unimoto.harness.pipeline import warm
+
+    warm.start = lambda scn: False  # type: ignore[assignment]
