@@ -1,5 +1,5 @@
 # A lateral push on the MuJoCo robot's chassis (issue 20): 20 N s to the left over 50 ms
-# at t = 10 s, on the unicycle_circle setup (circle R = 5 m at 1 m/s, nonlinear
+# at t = 10 s, on the unicycle_circle setup (circle R = 2 m at 1 m/s, nonlinear
 # H-infinity control on the true state). d(t) is the .npz's d_wrench.
 vehicle: unicycle
 duration: 20.0
