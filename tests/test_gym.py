@@ -330,3 +330,11 @@ def test_compiled_environment_gives_the_interpreted_episode() -> None:
     assert n_i == n_c == 100 and t_c == pytest.approx(t_i, rel=1e-9)
     for name in ("t", "x", "x_ref", "u", "vel"):
         np.testing.assert_allclose(getattr(a_c, name), getattr(a_i, name), rtol=1e-9, atol=0.0)
+    # auto, once the two calls are compiled (and so in the disk cache): the compiled episode
+    env = gymnasium.make(
+        UNI, scenario="unicycle_circle", overrides=["duration=1.0"], observation="state"
+    )
+    total, steps, _ = episode(env, Feedforward())
+    done = env.unwrapped.episode()
+    assert done.backend == "compiled" and steps == 100 and total == t_c
+    np.testing.assert_array_equal(done.arrays.x, a_c.x)

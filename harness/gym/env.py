@@ -101,7 +101,8 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
     "estimate" or "state" (spaces.py); estimator: False leaves the scenario's estimator out
     (its sensors and their noise stay); reward: a callable of a `Transition` (default the
     eq. 7.15 reward); on_bounds: "clip" or "raise"; backend: "compiled", "interpreted" or
-    "auto" (the kernels' backend, models/kernel.py; auto: interpreted, which compiles
+    "auto" (the kernels' backend, models/kernel.py; auto: compiled where the disk cache
+    holds both of a step's calls for the episode's records, else interpreted; it compiles
     nothing). A subclass's VEHICLE refuses a scenario of another vehicle.
     """
 
@@ -137,6 +138,7 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
         if reward is not None and not callable(reward):
             raise ScenarioError(f"reward: expected a callable of a Transition, got {reward!r}")
         self.backend: Backend = "compiled" if backend == "compiled" else "interpreted"
+        self._auto = backend == "auto"
         self.mode: ObservationMode = observation  # type: ignore[assignment]
         self.use_estimator = bool(estimator)
         self.on_bounds = on_bounds
@@ -271,10 +273,12 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
         if self._setup.estimator is not None and loop.filt is None:
             return None
         p, s, f, log, run = self._setup.plant.record, loop.sensors, loop.filt, loop.log, loop.run  # type: ignore[attr-defined]
-        sense = OBSERVED.caller(
-            self.backend, 0, False, loop.contacts(), p, s, f, log, run, *self._out
-        )
-        given = GIVEN.caller(self.backend, 0, p, s, f, log, run)
+        observed_args = (0, False, loop.contacts(), p, s, f, log, run, *self._out)
+        given_args = (0, p, s, f, log, run)
+        if self._auto and OBSERVED.load(*observed_args) and GIVEN.load(*given_args):
+            loop.backend = "compiled"  # both calls are in the disk cache (as a run's auto)
+        sense = OBSERVED.caller(loop.backend, *observed_args)
+        given = GIVEN.caller(loop.backend, *given_args)
         self._args = (p, s, f, log, run)
         return sense, given
 
