@@ -67,6 +67,25 @@ def cache_dir() -> str:
     return str(getattr(numba.config, "CACHE_DIR", "") or "")
 
 
+_JIT_OPTIONS: dict[str, Any] = {"fastmath": False, "error_model": "numpy"}
+_uncached_said = threading.Event()
+
+
+def _say_uncached() -> None:
+    """Once a process: no cache folder can be written (the cache folder is neither
+    writable nor warm, nor is the install's `__pycache__`: a read-only HOME and install)."""
+    if not _uncached_said.is_set():
+        _uncached_said.set()
+        folder = cache_dir()
+        why = f"{folder} cannot be written" if folder else "no cache folder is set"
+        print(
+            f"unimoto: compiled code cannot be cached ({why}, nor can the install's "
+            "folders): it is kept for this process only; a writable XDG_CACHE_HOME keeps it",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
 class Entry:
     """A kernel the loop calls from Python, on either backend.
 
@@ -84,7 +103,13 @@ class Entry:
 
     def _dispatcher(self) -> Any:
         if self._jit is None:
-            self._jit = numba.njit(cache=True, fastmath=False, error_model="numpy")(self.fn)
+            try:
+                self._jit = numba.njit(cache=True, **_JIT_OPTIONS)(self.fn)
+            except RuntimeError as exc:  # numba: "cannot cache function ...: no locator"
+                if "cannot cache" not in str(exc):
+                    raise
+                _say_uncached()
+                self._jit = numba.njit(cache=False, **_JIT_OPTIONS)(self.fn)
         return self._jit
 
     def run(self, backend: Backend) -> Callable[..., Any]:
