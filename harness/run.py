@@ -286,7 +286,10 @@ def _outcome(
     error = plugin_error_of(setup) if loop.status == "plugin_error" else None
     if error is not None and error.frames:
         metrics["traceback"] = error.traceback_record()
-        print(f"unimoto: {error.traceback_text()}", file=sys.stderr)
+        # One write, its newline included: print() writes the newline apart, and a sweep's
+        # workers share stderr, so another's line could be glued onto the last frame's.
+        sys.stderr.write(f"unimoto: {error.traceback_text()}\n")
+        sys.stderr.flush()
     if paths is None:
         metrics["wall_time_s"] = time.perf_counter() - wall0
         metrics["timing"] = {"loop_s": loop.loop_wall_s, **loop.stage_s}

@@ -10,6 +10,7 @@ metrics and on stderr, and a controller writing into what it is handed.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import sys
@@ -341,6 +342,32 @@ def test_a_plugin_exception_keeps_its_frames_in_the_metrics_and_on_stderr(faults
     assert f'File "{faults / "faults.py"}", line {line}, in __call__' in res.stderr
     status = [s for s in res.stdout.splitlines() if s.startswith("unicycle_circle: status")]
     assert len(status) == 1 and "IndexError" in status[0]
+
+
+class _Writes(io.StringIO):
+    """A stream that keeps each write call apart."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls: list[str] = []
+
+    def write(self, s: str) -> int:
+        self.calls.append(s)
+        return super().write(s)
+
+
+def test_a_plugin_traceback_reaches_stderr_in_one_write(
+    faults: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The frames and their newline in one write: a sweep's two workers share stderr, and
+    print()'s separate newline let the other's status line run onto the last frame."""
+    stream = _Writes()
+    monkeypatch.setattr(sys, "stderr", stream)
+    out = unimoto.run("unicycle_circle", overrides=[*SHORT, *_controller("raises_at")])
+    assert out.status == "plugin_error"
+    frames = [c for c in stream.calls if 'File "' in c]
+    assert len(frames) == 1 and frames[0].startswith("unimoto: ") and frames[0].endswith("\n")
+    assert "table[7]" in frames[0]
 
 
 # --- the estimator's covariance -----------------------------------------------------
