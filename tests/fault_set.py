@@ -1,12 +1,13 @@
-"""Issue 21's fault and bad-input set, rebuilt as one runnable script.
+"""The fault and bad-input set: one runnable script of cases, each with its expectation.
 
-The issue reported "a set of 92 fault and bad-input cases ... 47 of 92 failed" but the
-set itself was never committed. This file is that set, reconstructed from the issue's
-classes and from the contract of README.md ("Bad input and failed runs"),
-docs/plugins.md and docs/usage.md. Each case writes its files into a fresh temporary
-folder, runs `unimoto ...` (or a `python -c` snippet for API cases) under a timeout,
-and checks what the issue's "done" asks for, not what the code does today: a FAIL is a
-finding.
+Every class of fault that the bad-input contract covers (README.md, "Bad input and failed
+runs"; docs/plugins.md; docs/usage.md) has cases here: scenario text, the Python API,
+plugins, numeric extremes, run files, bad baselines, the kernel cache, a full disk,
+signals, limits and the suite's output. Each case writes its files into a fresh temporary
+folder, runs `unimoto ...` (or a `python -c` snippet for API cases) under a timeout, and
+checks the contract's expectation: a FAIL is a finding. The tests in tests/ hold one case
+of each class each; this script runs all of them, for a release or after a change to the
+error paths.
 
 Run it from the repository root, with the package installed in the interpreter used:
 
@@ -21,11 +22,12 @@ Prerequisites of some classes (a case without them is a SKIP, said why):
 - the kernel-cache cases need a warm compiled cache: set UNIMOTO_COMPILED_CACHE to an
   XDG_CACHE_HOME folder filled by
   `CI=true XDG_CACHE_HOME=DIR unimoto run unicycle_circle --backend compiled`
-  (default /work/faults-compiled); each case works on a copy of it;
+  (minutes, once); each case works on a copy of it;
 - the disk-full cases mount a tmpfs and the read-only cases run as the user nobody:
   both need root. nobody must be able to run the interpreter: where the venv's base
-  python lives under /root, set UNIMOTO_NOBODY_PYTHON to a python nobody can run whose
-  site-packages is this venv's (a copy of the base interpreter with a pyvenv.cfg).
+  python lives under a folder nobody cannot enter (/root), set UNIMOTO_NOBODY_PYTHON to
+  a python nobody can run whose site-packages is this venv's (a copy of the base
+  interpreter with a pyvenv.cfg).
 """
 
 from __future__ import annotations
@@ -51,7 +53,8 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 TIMEOUT_S = 120.0  # a case's bound unless it says otherwise; a hang is a FAIL
-COMPILED_CACHE = Path(os.environ.get("UNIMOTO_COMPILED_CACHE", "/work/faults-compiled"))
+_CACHE_VAR = os.environ.get("UNIMOTO_COMPILED_CACHE", "")  # see the text
+COMPILED_CACHE = Path(_CACHE_VAR)
 _EXE = Path(sys.executable).with_name("unimoto")
 UNIMOTO = [str(_EXE)] if _EXE.exists() else [sys.executable, "-m", "unimoto"]
 BACKEND_COMMANDS = {"run", "suite", "sweep", "margin"}
@@ -1697,7 +1700,7 @@ def _run_warnings(tmp: Path) -> None:
 
 def cache_copy(tmp: Path, name: str = "cache") -> Path:
     """A copy of the warm compiled cache (an XDG_CACHE_HOME folder) under tmp."""
-    if not list(COMPILED_CACHE.rglob("*.nbi")):
+    if not _CACHE_VAR or not list(COMPILED_CACHE.rglob("*.nbi")):
         raise Skip(f"no compiled cache at {COMPILED_CACHE} (set UNIMOTO_COMPILED_CACHE)")
     dst = tmp / name
     shutil.copytree(COMPILED_CACHE, dst)

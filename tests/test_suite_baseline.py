@@ -57,6 +57,8 @@ BAD: list[tuple[str, Any, str]] = [
     ("compare not status", _tree(compare="rmse"), 'scenarios.a.compare: "rmse" is not "status"'),
     ("a misspelt key", _tree(ceilings={"x": 1.0}), "scenarios.a.ceilings: unknown key"),
     ("scenarios a list", {"scenarios": []}, "scenarios: expected a mapping"),
+    ("an empty object", {}, "scenarios: missing (a baseline is a JSON object"),
+    ("no scenarios", {"tolerance": {"rtol": 0.1}}, "scenarios: missing"),
 ]  # fmt: skip
 
 

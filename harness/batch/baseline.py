@@ -107,6 +107,11 @@ def read_baseline(path: Path, *, required: bool) -> dict[str, Any]:
         raise ScenarioError(f"{path}: not valid JSON ({str(exc).splitlines()[0]})") from None
     if not isinstance(tree, dict):
         raise ScenarioError(f"{path}: expected a JSON object with a scenarios mapping")
+    if "scenarios" not in tree:  # {} or another tool's JSON: every figure would be "missing"
+        raise ScenarioError(
+            f"{path}: scenarios: missing (a baseline is a JSON object with a scenarios "
+            "mapping; a new one is written by --update where no file is)"
+        )
     try:
         return check_baseline(tree)
     except _Bad as exc:
