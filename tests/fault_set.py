@@ -373,7 +373,6 @@ API_CASES: list[tuple[str, str, str]] = [
     ("overrides_is_int", 'unimoto.run("unicycle_circle", overrides=5)', "overrides"),
     ("overrides_is_none", 'unimoto.run("unicycle_circle", overrides=None)', "overrides"),
     ("overrides_hold_int", 'unimoto.run("unicycle_circle", overrides=[5])', "overrides"),
-    ("unknown_keyword", 'unimoto.run("unicycle_circle", bogus=1)', "bogus"),
     (
         "out_dir_is_int",
         'unimoto.run("unicycle_circle", out_dir=5, overrides=["duration=0.1"])',
@@ -419,6 +418,17 @@ def _api(call: str, needle: str) -> Callable[[Path], str | None]:
 
 for _n, _c, _needle in API_CASES:
     case("api", _n)(_api(_c, _needle))
+
+
+@case("api", "unknown_keyword_is_a_type_error")
+def _unknown_keyword(tmp: Path) -> None:
+    """A keyword the call does not take is Python's TypeError naming it (a call's
+    signature, not a scenario's content: the convention of every Python function)."""
+    res = py(API_PROBE.format(call='unimoto.run("unicycle_circle", bogus=1)'), cwd=tmp)
+    need(res.rc == 0 and res.out.strip(), f"the probe died; {res.seen()}")
+    got = json.loads(res.out.strip().splitlines()[-1])
+    need(got["type"] == "TypeError", f"raised {got['type']}: {got['msg'][:200]!r}")
+    need("bogus" in got["msg"], f"the message does not name 'bogus': {got['msg'][:200]!r}")
 
 
 @case("api", "overrides_one_string_is_applied")
