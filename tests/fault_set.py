@@ -1831,59 +1831,44 @@ case("cache", "readonly_warm_cache_folder")(_readonly_warm(False))
 case("cache", "readonly_home_with_warm_cache")(_readonly_warm(True))
 
 
-@case("cache", "readonly_home_cold_auto")
-def _readonly_cold_auto(tmp: Path) -> None:
+def _readonly_cold(backend: str) -> Callable[[Path], str | None]:
     """Read-only HOME, nothing cached, read-only install (nobody cannot write the
-    checkout): the auto backend runs interpreted and says at most one line."""
-    prefix, out = as_nobody(tmp)
-    home = tmp / "home"
-    home.mkdir(mode=0o555)
-    base = env_of()
-    base.pop("XDG_CACHE_HOME", None)
-    res = unimoto(
-        "run",
-        "unicycle_circle",
-        *sets("duration=0.1"),
-        "--backend",
-        "auto",
-        "--out",
-        str(out),
-        cwd=tmp,
-        env=base,
-        prefix=(*prefix, "CI=true", f"HOME={home}", "XDG_CACHE_HOME="),
-        exe=[NOBODY_PYTHON, "-m", "unimoto"],
-    )
-    no_traceback(res)
-    need(res.rc == 0, f"expected exit 0; {res.seen()}")
-    need("cannot cache" not in res.err, f"cannot cache; {res.seen()}")
+    checkout): auto runs interpreted, compiled compiles for the process only; either says
+    why in one line, and the run is whole."""
+
+    def run(tmp: Path) -> None:
+        prefix, out = as_nobody(tmp)
+        home = tmp / "home"
+        home.mkdir(mode=0o555)
+        base = env_of()
+        base.pop("XDG_CACHE_HOME", None)
+        res = unimoto(
+            "run",
+            "unicycle_circle",
+            *sets("duration=0.1"),
+            "--backend",
+            backend,
+            "--out",
+            str(out),
+            cwd=tmp,
+            env=base,
+            prefix=(*prefix, "CI=true", f"HOME={home}", "XDG_CACHE_HOME="),
+            exe=[NOBODY_PYTHON, "-m", "unimoto"],
+            timeout=600,
+        )
+        no_traceback(res)
+        need(res.rc == 0, f"expected exit 0; {res.seen()}")
+        said = [s for s in res.err_lines() if "cannot be cached" in s]
+        need(len(said) == 1, f"expected the reason once: {said}; {res.seen()}")
+        m = whole_run(out, "unicycle_circle", "ok")
+        want = "interpreted" if backend == "auto" else "compiled"
+        need(m.get("backend") == want, f"backend {m.get('backend')!r}, expected {want}")
+
+    return run
 
 
-@case("cache", "readonly_home_cold_compiled")
-def _readonly_cold_compiled(tmp: Path) -> None:
-    """Read-only HOME, nothing cached, read-only install (nobody cannot write the
-    checkout): the compiled backend compiles without the disk cache."""
-    prefix, out = as_nobody(tmp)
-    home = tmp / "home"
-    home.mkdir(mode=0o555)
-    base = env_of()
-    base.pop("XDG_CACHE_HOME", None)
-    res = unimoto(
-        "run",
-        "unicycle_circle",
-        *sets("duration=0.1"),
-        "--backend",
-        "compiled",
-        "--out",
-        str(out),
-        cwd=tmp,
-        env=base,
-        prefix=(*prefix, "CI=true", f"HOME={home}", "XDG_CACHE_HOME="),
-        exe=[NOBODY_PYTHON, "-m", "unimoto"],
-        timeout=600,
-    )
-    no_traceback(res)
-    need(res.rc == 0, f"expected exit 0; {res.seen()}")
-    need("cannot cache" not in res.err, f"cannot cache; {res.seen()}")
+case("cache", "readonly_home_cold_auto")(_readonly_cold("auto"))
+case("cache", "readonly_home_cold_compiled")(_readonly_cold("compiled"))
 
 
 @case("cache", "readonly_home_cold_kernel_compile")
