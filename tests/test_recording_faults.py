@@ -114,6 +114,29 @@ def test_a_writer_stalled_on_a_full_disk_says_so(small_disk: Path, tmp_path: Pat
     assert not roomy.exists() and not [p for p in tmp_path.iterdir() if ".part" in p.name]
 
 
+def test_a_writer_stalled_on_a_full_disk_is_given_up_before_the_stall_limit(
+    small_disk: Path,
+) -> None:
+    """On a full disk the writer is given up on after full_stall_s, not the whole stall_s
+    (the .rrd of a run on a full disk waited 60 s for it): a writer stuck for 5 s with
+    full_stall_s 0.3 s raises ENOSPC within a second or two, long before its 60 s."""
+    import errno
+
+    from unimoto.harness.output.recording_file import write_whole
+
+    t0 = time.monotonic()
+    with pytest.raises(RecordingError) as full:
+        write_whole(
+            small_disk / "run.rrd",
+            _stuck_writer(b"x" * 65536, True),  # type: ignore[arg-type]
+            stall_s=60.0,
+            full_stall_s=0.3,
+        )
+    assert time.monotonic() - t0 < 3.0
+    assert full.value.errno == errno.ENOSPC and "no progress for 0.3 s" in str(full.value)
+    assert sorted(p.name for p in small_disk.iterdir()) == []
+
+
 def test_a_footer_that_does_not_fit_leaves_no_file(tmp_path: Path) -> None:
     """The data fit, the footer (the chunk manifest) does not: the SDK only logs that, and
     a file without a footer used to be renamed to its final name."""

@@ -21,7 +21,9 @@ thread encodes it into the file. Three ways this went wrong on a full disk:
 So here the SDK's calls run on a worker thread, and the calling thread waits for it in
 short slices (signals are handled between them). The worker is given up on when the
 file has not grown for `stall_s` seconds while it still runs (a write that makes
-progress, however slow, is waited for); a worker given up on is kept referenced, so that
+progress, however slow, is waited for), or for `full_stall_s` seconds when the disk is
+full (the writer can block there instead of failing: a run waited the whole `stall_s`
+for it before); a worker given up on is kept referenced, so that
 no garbage collection flushes it, and the SDK's exit handler is unregistered, so that
 the exit does not wait for it either. The file is renamed to its final name only when
 the worker finished without an error and the file ends with a footer that accounts for
@@ -44,6 +46,9 @@ from unimoto.models.errors import UnimotoError
 
 # [s] the longest a recording's file may go without growing while its writer runs.
 STALL_S = 60.0
+# [s] the same on a full disk (under FULL_BELOW_BYTES free): the writer is then taken as
+# blocked on it (the SDK's writer can block there instead of failing).
+FULL_STALL_S = 5.0
 # [s] how often the waiting thread looks at the worker and the file.
 POLL_S = 0.1
 # Below this many free bytes on the file system, a failed write is put down to a full disk.
@@ -121,12 +126,19 @@ def _give_up(worker: threading.Thread) -> None:
     rr.unregister_shutdown()
 
 
-def write_whole(path: Path, fill: Callable[[Path], None], *, stall_s: float = STALL_S) -> None:
+def write_whole(
+    path: Path,
+    fill: Callable[[Path], None],
+    *,
+    stall_s: float = STALL_S,
+    full_stall_s: float = FULL_STALL_S,
+) -> None:
     """Call `fill(tmp)` on a worker thread to write an .rrd into a fresh temporary file
     beside `path`, then rename it to `path`.
 
     RecordingError when the writer fails (the SDK's RuntimeError, an OSError), stalls for
-    `stall_s` seconds, or leaves a file without a footer; any other exception of `fill`
+    `stall_s` seconds (`full_stall_s` on a full disk), or leaves a file without a footer;
+    any other exception of `fill`
     (a bug, a geom the recording cannot draw) is raised as it was. Either way the
     temporary file is removed and a file already at `path` stays as it was.
     """
@@ -152,17 +164,22 @@ def write_whole(path: Path, fill: Callable[[Path], None], *, stall_s: float = ST
             now = time.monotonic()
             if size != last_size:
                 last_size, last_change = size, now
-            elif now - last_change >= stall_s:
+                continue
+            idle = now - last_change
+            if idle < min(stall_s, full_stall_s):
+                continue
+            free = _free_bytes(path.parent)
+            if free is not None and free < FULL_BELOW_BYTES:
+                # A writer stuck on a full disk (it can block instead of failing).
                 _give_up(worker)
-                free = _free_bytes(path.parent)
-                if free is not None and free < FULL_BELOW_BYTES:
-                    # A writer stuck on a full disk (it can block instead of failing).
-                    raise RecordingError(
-                        errno.ENOSPC,
-                        f"no space left on the device ({free} bytes free; the Rerun "
-                        f"writer made no progress for {stall_s:g} s)",
-                        str(path),
-                    )
+                raise RecordingError(
+                    errno.ENOSPC,
+                    f"no space left on the device ({free} bytes free; the Rerun "
+                    f"writer made no progress for {min(stall_s, full_stall_s):g} s)",
+                    str(path),
+                )
+            if idle >= stall_s:
+                _give_up(worker)
                 raise RecordingError(
                     errno.ETIMEDOUT,
                     f"the Rerun writer made no progress for {stall_s:g} s "
