@@ -104,10 +104,17 @@ def _free_bytes(folder: Path) -> int | None:
     return st.f_bavail * st.f_frsize
 
 
+def _full(folder: Path) -> int | None:
+    """The free bytes of `folder`'s file system when it is full (under FULL_BELOW_BYTES
+    free), else None."""
+    free = _free_bytes(folder)
+    return free if free is not None and free < FULL_BELOW_BYTES else None
+
+
 def _cause(error: BaseException | None, folder: Path) -> tuple[int, str]:
     """(errno, words) for a write that failed with `error` (None: no footer)."""
-    free = _free_bytes(folder)
-    if free is not None and free < FULL_BELOW_BYTES:
+    free = _full(folder)
+    if free is not None:
         return errno.ENOSPC, f"no space left on the device ({free} bytes free)"
     if isinstance(error, OSError) and error.errno is not None:
         return error.errno, error.strerror or str(error)
@@ -168,9 +175,8 @@ def write_whole(
             idle = now - last_change
             if idle < min(stall_s, full_stall_s):
                 continue
-            free = _free_bytes(path.parent)
-            if free is not None and free < FULL_BELOW_BYTES:
-                # A writer stuck on a full disk (it can block instead of failing).
+            free = _full(path.parent)
+            if free is not None:  # a writer stuck on a full disk (it can block there)
                 _give_up(worker)
                 raise RecordingError(
                     errno.ENOSPC,
