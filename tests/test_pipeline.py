@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -90,15 +91,27 @@ def test_a_plugin_between_the_stages_gives_the_fused_run(backend: str) -> None:
 
 
 def test_a_failing_run_is_simulated_once_to_its_failure() -> None:
+    """The xy-only bike diverges (MuJoCo's bad-control warning, 2.47 s on AVX-512 CPUs and
+    2.48 s on AVX2 ones: the fall amplifies the last digits). Its physics steps are counted
+    by MuJoCo's control callback: one simulation from t = 0 to the failing sample, no
+    rerun, no step past it."""
     scn = load_named("motorcycle_xy_only", [])
     setup = build(scn)
-    loop = simulate(scn, setup, backend="interpreted")
-    assert loop.status == "diverged"
-    assert loop.failure is not None and abs(loop.failure.t - 2.47) < 1e-9
-    # The plant was stepped to the failing sample and no further (no rerun from t = 0):
-    # 247 control periods of 10 ms.
-    assert abs(setup.plant.time - 2.47) < 1e-9  # type: ignore[attr-defined]
-    assert len(loop.arrays.t) == 248
+    m = setup.plant.mjmodel  # type: ignore[attr-defined]
+    steps: list[float] = []
+    mujoco.set_mjcb_control(lambda _m, d: steps.append(d.time))
+    try:
+        loop = simulate(scn, setup, backend="interpreted")
+    finally:
+        mujoco.set_mjcb_control(None)
+    assert loop.status == "diverged" and loop.failure is not None
+    t = loop.failure.t
+    assert 0.0 < t < scn.duration
+    # the callback also runs in the reset's mj_forward, at t = 0
+    assert np.all(np.diff(steps) >= 0)  # never restarted from t = 0
+    assert len(set(steps)) == round(t / m.opt.timestep)  # once, to the failure
+    assert abs(setup.plant.time - t) < 1e-9  # type: ignore[attr-defined]
+    assert len(loop.arrays.t) == round(t * scn.controller.rate_hz) + 1
 
 
 def test_a_kernel_that_raises_is_an_error_not_a_status() -> None:

@@ -66,10 +66,10 @@ def test_differing_fingerprint_falls_back_to_the_tolerances() -> None:
     assert "recorded with other versions of numpy" in line and "0.0 here" in line, line
     assert "compared with the tolerances" in line and "not exactly" in line, line
     cpu = results(1.0)
-    cpu["circle"]["provenance"]["blas_kernel"] = "Haswell"
+    cpu["circle"]["provenance"]["blas_kernel"] = "NoSuchKernel"  # not this machine's
     (line,) = fingerprint_lines(cpu, base)
     assert "recorded on another CPU kind (blas_kernel differs)" in line, line
-    assert "'Haswell'" in fingerprint_lines(cpu, base, verbose=True)[1]
+    assert "'NoSuchKernel'" in fingerprint_lines(cpu, base, verbose=True)[1]
     # the tolerances still catch a real change
     assert findings(results(1.5, numpy="0.0"), base)
 
