@@ -9,9 +9,10 @@ the five stages of harness/pipeline/stages.py, written once as kernels:
     control   the controller's input, with its per-step diagnostics
     advance   hold the input (plus input noise) on the plant for one period, then predict
 
-When every stage is built in, a step is one call of `step.control_step` (compiled, or run
-as written on the interpreted backend). When the controller or the estimator is a Python
-plugin, the same stage kernels run one by one around it (`_Stages`). A stage that ends the
+When every stage is built in, a block of steps (BLOCK_S of simulated time) is one call of
+`step.control_steps` (compiled, or run as written on the interpreted backend). When the
+controller or the estimator is a Python plugin, the same stage kernels run one by one
+around it (`_Stages`). A stage that ends the
 run returns a code; `failure_of_step` turns it into a typed `Failure` (status, reason,
 time) at the step where it happened. A plugin's exception of a known kind is turned into
 one by `failure_of`. No decision depends on the wording of a message.
@@ -44,6 +45,10 @@ from unimoto.models.kernel import DEFAULT_BACKEND, Backend, BackendChoice, entry
 
 # Position error [m] beyond which a run is called diverged.
 DIVERGED_POSITION_M = 100.0
+# Simulated seconds of control steps per call of the compiled step: the records cross from
+# Python once a block (harness/pipeline/step.py), and a signal or the progress bar is seen
+# between blocks (a block of 0.5 s takes about 10 ms compiled, 40 ms interpreted).
+BLOCK_S = 0.5
 
 # plugin_error: a plugin (unimoto.harness.plugins) raised, or returned an unusable value.
 Status = Literal["ok", "fell", "diverged", "infeasible", "interrupted", "plugin_error"]
@@ -147,6 +152,7 @@ class _Loop:
         self.scn, self.setup, self.backend, self.stop = scn, setup, backend, stop
         model, plant = setup.model, setup.plant
         self.dt = 1.0 / scn.controller.rate_hz
+        self.block_steps = max(1, int(BLOCK_S / self.dt))  # steps per call (fused_steps)
         self.n_steps = int(round(scn.duration / self.dt))
         self.ref = TabulatedReference(setup.reference, dt=self.dt, n_steps=self.n_steps)  # type: ignore[arg-type]
         est, ctrl = setup.estimator, setup.controller
@@ -295,10 +301,6 @@ class _Loop:
 
     # -- the steps
 
-    def contacts(self) -> np.ndarray:
-        contacts = getattr(self.setup.plant, "contacts", None)
-        return contacts() if contacts is not None else _NO_CONTACTS
-
     def failure_of_step(self, k: int, code: int, f1: float, f2: float) -> Failure:
         """The Failure of a stage's code at step k (harness/pipeline/codes.py)."""
         t = k * self.dt
@@ -324,9 +326,9 @@ class _Loop:
         raise ValueError(f"unknown stage code {code}")
 
     def step_args(self, k: int = 0) -> tuple[Any, ...]:
-        """The arguments of `control_step` at step k (the last sample's)."""
+        """The arguments of `control_steps` for step k alone, as the last sample."""
         p = self.setup.plant.record  # type: ignore[attr-defined]
-        return (k, True, self.contacts(), p, self.sensors, self.filt, self.ctrl, self.log, self.run)
+        return (k, k + 1, k, p, self.sensors, self.filt, self.ctrl, self.log, self.run)
 
     def _belief(self, k: int) -> Belief:
         """The belief the controller acted on at step k."""
@@ -336,26 +338,29 @@ class _Loop:
         return Belief.exact(a.x[k].copy(), velocity=a.vel[k].copy())
 
     def fused_steps(self, bar: Any) -> Failure | None:
-        """Every step one call of `control_step` (compiled: its overload's entry point, the
-        arguments' types being the same at every step)."""
-        step = STEP.caller(self.backend, *self.step_args())
+        """The steps in blocks (`block_steps`), each one call of `control_steps` (compiled:
+        its overload's entry point, the arguments' types being the same at every call). A
+        signal is seen between blocks: the next step is then the last sample."""
+        steps = STEP.caller(self.backend, *self.step_args())
         p = self.setup.plant.record  # type: ignore[attr-defined]
         s, f, c, log, run = self.sensors, self.filt, self.ctrl, self.log, self.run
-        stop, n = self.stop, self.n_steps
-        for k in range(n + 1):
+        stop, n, k = self.stop, self.n_steps, 0
+        while True:
             stop_now = stop is not None and stop.signum is not None
-            code, f1, f2 = step(k, stop_now or k == n, self.contacts(), p, s, f, c, log, run)
-            self.count = k + 1
+            last = k if stop_now else n
+            k1 = min(k + self.block_steps, last + 1)
+            j, code, f1, f2 = steps(k, k1, last, p, s, f, c, log, run)
+            self.count = j + 1
+            if bar is not None:  # the steps done: those before j, and j if it went on
+                bar.update(j + (code == codes.GO) - k)
             if code == codes.SAMPLED:
                 if stop_now:
                     assert stop is not None
-                    return Failure("interrupted", f"stopped by signal {stop.signum}", k * self.dt)
+                    return Failure("interrupted", f"stopped by signal {stop.signum}", j * self.dt)
                 return None
             if code != codes.GO:
-                return self.failure_of_step(k, code, f1, f2)
-            if bar is not None:
-                bar.update(1)
-        return None
+                return self.failure_of_step(j, code, f1, f2)
+            k = k1
 
     def staged_steps(self, bar: Any) -> Failure | None:
         """Every step stage by stage, a plugin's Python between the stage kernels."""
@@ -387,7 +392,7 @@ class _Loop:
         t = k * self.dt
         stage.sample(k, p, log, t)
         self.count = k + 1
-        code, f1, f2 = stage.check(k, p, log, self.contacts(), run_)
+        code, f1, f2 = stage.check(k, p, log, run_)
         if code != codes.GO:
             return self.failure_of_step(k, code, f1, f2)
         if stop is not None and stop.signum is not None:
@@ -511,7 +516,6 @@ class _Loop:
         return None
 
 
-_NO_CONTACTS = np.zeros((0, 2), dtype=np.int32)
 _NO_INFO = StepInfo()  # the step info of an input given from outside
 
 

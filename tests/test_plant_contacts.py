@@ -15,6 +15,7 @@ import pytest
 
 from unimoto.harness.build import build
 from unimoto.harness.plants.cache import PlantCache
+from unimoto.harness.plants.contacts import ContactLayoutError, contact_views
 from unimoto.harness.plants.motorcycle import MujocoMotorcyclePlant
 from unimoto.harness.run import run
 from unimoto.harness.scenario import load_named
@@ -74,3 +75,33 @@ def test_shipped_runs_have_no_forbidden_contact_at_any_physics_step(
         mujoco.set_mjcb_control(None)
     assert len(seen) > 100 and not any(seen)
     assert "touched the ground" not in out.metrics["message"]
+
+
+def test_the_records_contact_views_are_mjdatas_contacts_at_every_step() -> None:
+    """The record's ncon and contact pairs (harness/plants/contacts.py) equal the bindings'
+    d.ncon and d.contact.geom after every control step of a fall onto the frame, through a
+    reset and a second fall: the views stay on MjData's memory."""
+    plant = MujocoMotorcyclePlant()
+    d, p = plant.mjdata, plant.record
+    counts = set()
+    for roll_rate in (0.05, -0.08):
+        plant.reset(np.array([0, 0, 0, 0, roll_rate, 5.0, 0]), np.zeros(2))
+        for _ in range(300):
+            plant.advance(np.zeros(2), 0.01)
+            assert int(p.ncon[0]) == d.ncon
+            assert np.array_equal(p.contact_geom[: d.ncon], d.contact.geom)
+            counts.add(d.ncon)
+    assert len(counts) > 2  # tyres only, then the frame's contacts too: counts that change
+    assert p.contact_geom.shape[0] * p.contact_geom.strides[0] <= d.narena
+
+
+def test_contact_views_refuse_an_mjdata_without_contacts() -> None:
+    """The views are located by a contact; a bike lifted 1 m off the ground has none."""
+    plant = MujocoMotorcyclePlant()
+    m, d = plant.mjmodel, mujoco.MjData(plant.mjmodel)
+    d.qpos[:] = plant.mjdata.qpos
+    d.qpos[2] += 1.0  # the free joint's z
+    mujoco.mj_forward(m, d)
+    assert d.ncon == 0
+    with pytest.raises(ContactLayoutError, match="no contact"):
+        contact_views(m, d)

@@ -43,7 +43,7 @@ class _Direct:
         if self.given(k, *args)[0] != 0:
             return True
         last = k + 1 == loop.n_steps
-        return bool(self.sense(k + 1, last, loop.contacts(), *args, *self.out)[0] != 0)
+        return bool(self.sense(k + 1, last, *args, *self.out)[0] != 0)
 
 
 def bench_gym(vehicle: str, out_dir: Path) -> dict[str, Any]:

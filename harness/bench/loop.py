@@ -147,10 +147,10 @@ def bench_vehicle(vehicle: str, out_dir: Path) -> dict[str, Any]:
 def bench_dispatch(vehicle: str, *, calls: int = DISPATCH_CALLS) -> dict[str, float]:
     """Microseconds per call of the vehicle's compiled step, two ways, interleaved: numba's
     dispatcher (`STEP.run("compiled")`: it types every argument at every call) and the
-    overload's entry point (`STEP.caller`, what the fused loop calls). The step is called
-    as the last sample (sample and check only), so the call's own cost is most of it; the
-    difference is what typing the arguments costs a step. `loop_saved_s`: that difference
-    times the steps of the run."""
+    overload's entry point (`STEP.caller`, what the fused loop calls once a block of
+    steps). The step is called as the last sample (sample and check only), so the call's
+    own cost is most of it; the difference is what typing the arguments costs a call.
+    `loop_saved_s`: that difference times the loop's calls (blocks) of the run."""
     from unimoto.harness.build import build
     from unimoto.harness.loop import _Loop
     from unimoto.harness.pipeline.step import STEP
@@ -174,7 +174,7 @@ def bench_dispatch(vehicle: str, *, calls: int = DISPATCH_CALLS) -> dict[str, fl
         "dispatcher_us": d_us,
         "entry_point_us": e_us,
         "dispatcher_over_entry_point": d_us / e_us,
-        "loop_saved_s": (d_us - e_us) * 1e-6 * loop.n_steps,
+        "loop_saved_s": (d_us - e_us) * 1e-6 * math.ceil((loop.n_steps + 1) / loop.block_steps),
     }
 
 

@@ -273,7 +273,7 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
         if self._setup.estimator is not None and loop.filt is None:
             return None
         p, s, f, log, run = self._setup.plant.record, loop.sensors, loop.filt, loop.log, loop.run  # type: ignore[attr-defined]
-        observed_args = (0, False, loop.contacts(), p, s, f, log, run, *self._out)
+        observed_args = (0, False, p, s, f, log, run, *self._out)
         given_args = (0, p, s, f, log, run)
         if self._auto and OBSERVED.load(*observed_args) and GIVEN.load(*given_args):
             loop.backend = "compiled"  # both calls are in the disk cache (as a run's auto)
@@ -291,7 +291,7 @@ class UnimotoEnv(gymnasium.Env[FloatArray, FloatArray]):
         if self._fast is not None:
             p, s, f, log, run = self._args
             code, f1, f2, self._cost = self._fast[0](
-                k, k == loop.n_steps, loop.contacts(), p, s, f, log, run, *self._out
+                k, k == loop.n_steps, p, s, f, log, run, *self._out
             )
             loop.count = k + 1
             if code == codes.GO:

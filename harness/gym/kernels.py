@@ -8,8 +8,6 @@ harness/pipeline/step.py's `actuate` and `sense` with the few lines an environme
 
 from __future__ import annotations
 
-import numpy as np
-
 from unimoto.harness.pipeline import codes, stages
 from unimoto.harness.pipeline.components import filter_velocity
 from unimoto.harness.pipeline.log import Log
@@ -83,7 +81,6 @@ def observation(
 def observed(
     k: int,
     last: bool,
-    geoms: np.ndarray,
     p: object,
     s: Sensors,
     f: object,
@@ -96,7 +93,7 @@ def observed(
     r: float,
 ) -> tuple[int, float, float, float]:
     """`sense` of step k, then its `observation` (the cost last)."""
-    code, f1, f2 = sense(k, last, geoms, p, s, f, log, run)
+    code, f1, f2 = sense(k, last, p, s, f, log, run)
     cost = observation(k, code == codes.GO, s, log, run, z, fresh, xs, q, r)
     return code, f1, f2, cost
 

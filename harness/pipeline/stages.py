@@ -6,8 +6,9 @@
     control   the controller's input and its per-step diagnostics
     advance   hold the input (plus input noise) on the plant for one period, then predict
 
-`step.control_step` runs them all in one compiled call when every stage is built in;
-harness/loop.py runs them one by one around a plugin. Each returns a code
+`step.control_step` runs them all when every stage is built in (`step.control_steps` a
+block of such steps in one compiled call); harness/loop.py runs them one by one around a
+plugin. Each returns a code
 (harness/pipeline/codes.py) and the figures its failure needs.
 """
 
@@ -120,9 +121,9 @@ def sample(k: int, p: object, log: Log, t: float) -> None:
 
 
 @kernel
-def check(k: int, p: object, log: Log, geoms: np.ndarray, run: Run) -> tuple[int, float, float]:
+def check(k: int, p: object, log: Log, run: Run) -> tuple[int, float, float]:
     """GO, or PLANT (its code and figure) or DIVERGED (the position error [m])."""
-    code, figure = plant.failure(p, geoms)
+    code, figure = plant.failure(p)
     if code != 0:
         return codes.PLANT, float(code), figure
     dx, dy = log.x[k, 0] - log.x_ref[k, 0], log.x[k, 1] - log.x_ref[k, 1]

@@ -1,16 +1,16 @@
-"""One control step of built-in stages, as one compiled call (or run as written).
+"""The control steps of built-in stages, many in one compiled call (or run as written).
 
 `control_step` is the stages of harness/pipeline/stages.py in their order: sample, check,
 and (before the last sample) estimate, control, advance, predict. It returns the first
 code that is not GO (harness/pipeline/codes.py), with its figures, or GO; SAMPLED on the
-last sample. The loop (harness/loop.py) calls it once per step when every stage is built
-in; numba compiles one specialization per combination of record types (plant, filter,
-controller), so a run compiles only what it uses.
+last sample. `control_steps` runs a block of consecutive steps and stops at the first that
+ends the run. The loop (harness/loop.py) calls it once per block when every stage is built
+in, so the records cross from Python once a block, not once a step; numba compiles one
+specialization per combination of record types (plant, filter, controller), so a run
+compiles only what it uses.
 """
 
 from __future__ import annotations
-
-import numpy as np
 
 from unimoto.harness.pipeline import codes, stages
 from unimoto.harness.pipeline.log import Log
@@ -20,12 +20,12 @@ from unimoto.models.kernel import entry, kernel
 
 @kernel
 def sense(
-    k: int, last: bool, geoms: np.ndarray, p: object, s: Sensors, f: object, log: Log, run: Run
+    k: int, last: bool, p: object, s: Sensors, f: object, log: Log, run: Run
 ) -> tuple[int, float, float]:
     """The first half of step k: sample, check, and (before the last sample, where a filter
     is in the loop) estimate; SAMPLED on the last sample."""
     stages.sample(k, p, log, k * run.dt)
-    code, f1, f2 = stages.check(k, p, log, geoms, run)
+    code, f1, f2 = stages.check(k, p, log, run)
     if code != codes.GO:
         return code, f1, f2
     if last:
@@ -55,10 +55,10 @@ def actuate(
     return codes.GO, 0.0, 0.0
 
 
+@kernel
 def control_step(
     k: int,
     last: bool,
-    geoms: np.ndarray,
     p: object,
     s: Sensors,
     f: object,
@@ -66,9 +66,8 @@ def control_step(
     log: Log,
     run: Run,
 ) -> tuple[int, float, float]:
-    """Step k (see the module's text); geoms: the plant's contact pairs of the last physics
-    step (harness/plants/base.py `failure`)."""
-    code, f1, f2 = sense(k, last, geoms, p, s, f, log, run)
+    """Step k (see the module's text); last: whether step k is the last sample."""
+    code, f1, f2 = sense(k, last, p, s, f, log, run)
     if code != codes.GO:
         return code, f1, f2
     c1 = stages.now(run)
@@ -82,4 +81,24 @@ def control_step(
     return actuate(k, p, s, f, log, run)
 
 
-STEP = entry(control_step)
+def control_steps(
+    k0: int,
+    k1: int,
+    last: int,
+    p: object,
+    s: Sensors,
+    f: object,
+    c: object,
+    log: Log,
+    run: Run,
+) -> tuple[int, int, float, float]:
+    """Steps k0 .. k1 - 1 (`control_step`, step `last` the last sample): (k, code, f1, f2)
+    of the first step k whose code is not GO, else (k1 - 1, GO, 0, 0)."""
+    for k in range(k0, k1):
+        code, f1, f2 = control_step(k, k == last, p, s, f, c, log, run)
+        if code != codes.GO:
+            return k, code, f1, f2
+    return k1 - 1, codes.GO, 0.0, 0.0
+
+
+STEP = entry(control_steps)

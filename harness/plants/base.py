@@ -76,14 +76,15 @@ class Plant(Protocol):
 # The plant step's kernels, by the type of the plant's record (models/kernel.py `generic`):
 # each plant registers its own with `plant_kernels`, the loop's stages call these.
 #   state(p, x (n,), vel (2,)): the paper state and the planar velocity, written in place
-#   failure(p, geoms (ncon x 2) int32) -> (code, figure): harness/plants/failures.py
+#   failure(p) -> (code, figure): harness/plants/failures.py (the contacts of the last
+#     physics step read from the record, harness/plants/contacts.py)
 #   advance(p, u (m,), duration [s]): hold u for the control period
 #   poses(p, pos (nb x 3), quat (nb x 4)): the bodies' world poses
 #   measured_input(p, out (m,)): the input as the vehicle's own sensors see it
 #   at_limit(p, out (m,) bool) -> bool: each input's actuators at a limit at the end of the
 #     last advance (False: a plant without limits)
 state = generic("plant_state", 3)
-failure = generic("plant_failure", 2)
+failure = generic("plant_failure", 1)
 advance = generic("plant_advance", 3)
 poses = generic("plant_poses", 3)
 measured_input = generic("plant_measured_input", 2)

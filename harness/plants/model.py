@@ -55,9 +55,9 @@ def model_advance(p: ModelRecord, u: FloatArray, duration: float) -> None:
 
 
 @kernel
-def model_failure(p: ModelRecord, geoms: np.ndarray) -> tuple[int, float]:
+def model_failure(p: ModelRecord) -> tuple[int, float]:
     """(failure code, figure): a non-finite state; the motorcycle's roll beyond roll_limit.
-    The model has no contacts: geoms is not read."""
+    The model has no contacts."""
     for i in range(len(p.x)):
         if not np.isfinite(p.x[i]):
             return fc.STATE_NOT_FINITE, math.nan
@@ -155,7 +155,7 @@ class ModelPlant:
         if self.model.code < 0:
             finite = np.all(np.isfinite(self.record.x))
             return None if finite else fc.plant_failure(fc.STATE_NOT_FINITE, 0.0)
-        code, figure = FAILURE.run(self.backend)(self.record, np.zeros((0, 2), dtype=np.int32))
+        code, figure = FAILURE.run(self.backend)(self.record)
         return fc.plant_failure(int(code), float(figure))
 
     def body_poses(self) -> tuple[FloatArray, FloatArray] | None:

@@ -176,11 +176,11 @@ def unicycle_state(p: UnicycleRecord, x: FloatArray, vel: FloatArray) -> None:
 
 
 @kernel
-def unicycle_failure(p: UnicycleRecord, geoms: np.ndarray) -> tuple[int, float]:
+def unicycle_failure(p: UnicycleRecord) -> tuple[int, float]:
     """(failure code, its figure) of harness/plants/failures.py: a non-finite input given to
     the last advance, a non-finite state, MuJoCo's instability warnings (the figure: the
     warning's index), the chassis tilted beyond max_tilt (the figure: the tilt [rad]). The
-    robot has no forbidden contacts: geoms is not read."""
+    robot has no forbidden contacts."""
     if p.bad_input[0]:
         return fc.INPUT_NOT_FINITE, math.nan
     for a in (p.qpos, p.qvel):
@@ -445,7 +445,7 @@ class MujocoUnicyclePlant:
         return out
 
     def failure(self) -> PlantFailure | None:
-        code, figure = FAILURE.run(self.backend)(self.record, NO_CONTACTS)
+        code, figure = FAILURE.run(self.backend)(self.record)
         return fc.plant_failure(int(code), float(figure), max_tilt=_MAX_TILT)
 
     def input_bounds(self) -> tuple[FloatArray, FloatArray]:
@@ -475,7 +475,6 @@ class MujocoUnicyclePlant:
         return pos, quat
 
 
-NO_CONTACTS = np.zeros((0, 2), dtype=np.int32)
 ADVANCE = entry(unicycle_advance)
 STATE = entry(unicycle_state)
 FAILURE = entry(unicycle_failure)

@@ -23,6 +23,7 @@ import numpy as np
 from unimoto.harness.output.arrays import GeomVisual
 from unimoto.harness.plants import failures as fc
 from unimoto.harness.plants.base import ROLL_LIMIT_RAD, PlantFailure
+from unimoto.harness.plants.contacts import contact_views
 from unimoto.harness.plants.forces import no_forces
 from unimoto.harness.plants.geometry import body_names, visual_geoms
 from unimoto.harness.plants.health import UNSTABLE_INDICES, route_warnings
@@ -175,6 +176,8 @@ class MujocoMotorcyclePlant:
             ctrl=d.ctrl,
             force=d.actuator_force,
             warning=d.warning.number,
+            ncon=np.zeros(1, dtype=np.int32),  # the views of d's, after the reset below
+            contact_geom=np.zeros((0, 2), dtype=np.int32),
             unstable=np.array(UNSTABLE_INDICES, dtype=np.int64),
             allowed=np.asarray(parts.allowed, dtype=np.bool_),
             frame=parts.frame,
@@ -198,7 +201,9 @@ class MujocoMotorcyclePlant:
         )
         self.body_names: tuple[str, ...] = body_names(m)
         self.geoms: list[GeomVisual] = visual_geoms(m)
-        self.reset(np.zeros(7), np.zeros(2))
+        self.reset(np.zeros(7), np.zeros(2))  # tyres on the ground: contacts to locate
+        ncon, geom = contact_views(m, d)
+        self.record = self.record._replace(ncon=ncon, contact_geom=geom)
 
     # -- Plant protocol
 
@@ -301,10 +306,6 @@ class MujocoMotorcyclePlant:
         (`step.motorcycle_advance`)."""
         ADVANCE.run(self.backend)(self.record, np.asarray(u, dtype=np.float64), float(duration))
 
-    def contacts(self) -> np.ndarray:
-        """MjData's contact geom pairs (ncon x 2) of the last physics step, contiguous."""
-        return np.ascontiguousarray(self.mjdata.contact.geom, dtype=np.int32)
-
     def state(self) -> FloatArray:
         """Paper state (7,): rear contact x, y, heading, roll, roll rate, speed, steering."""
         x, vel = np.empty(7), np.empty(2)
@@ -327,7 +328,7 @@ class MujocoMotorcyclePlant:
     def failure(self) -> PlantFailure | None:
         """None while the bike is up, else why not: NaN, a non-tyre ground contact, or
         |roll| > 1 rad."""
-        code, figure = FAILURE.run(self.backend)(self.record, self.contacts())
+        code, figure = FAILURE.run(self.backend)(self.record)
         return self.describe_failure(int(code), float(figure))
 
     def describe_failure(self, code: int, figure: float) -> PlantFailure | None:

@@ -31,7 +31,9 @@ class MotorcycleRecord(NamedTuple):
     """What the motorcycle plant's kernels read and write.
 
     Views of MjData (qpos, qvel, qacc, xpos, xmat, xquat, ctrl, force = actuator_force,
-    warning = warning.number); unstable: the indices of MuJoCo's instability warnings;
+    warning = warning.number); ncon (1,), contact_geom (rows x 2): MjData's contact count
+    and contact pairs (harness/plants/contacts.py); unstable: the indices of MuJoCo's
+    instability warnings;
     allowed (ngeom,): the geoms that may touch the ground (tyres); frame, rear: body ids;
     dof_root: the free joint's first dof; steer_qpos: the steering hinge's qpos address;
     rear_dof: the rear wheel hinge's dof; steer_dof: the steering hinge's dof;
@@ -57,6 +59,8 @@ class MotorcycleRecord(NamedTuple):
     ctrl: FloatArray
     force: FloatArray
     warning: np.ndarray
+    ncon: np.ndarray
+    contact_geom: np.ndarray
     unstable: np.ndarray
     allowed: np.ndarray
     frame: int
@@ -111,11 +115,11 @@ def motorcycle_state(p: MotorcycleRecord, x: FloatArray, vel: FloatArray) -> Non
 
 
 @kernel
-def motorcycle_failure(p: MotorcycleRecord, geoms: np.ndarray) -> tuple[int, float]:
+def motorcycle_failure(p: MotorcycleRecord) -> tuple[int, float]:
     """(failure code, its figure) of harness/plants/failures.py: a non-finite state or
     MuJoCo's instability warnings (the figure: the warning's index), a contact of the last
-    physics step between the ground and a geom that is not a tyre (geoms (ncon x 2): MjData's
-    contact pairs; the figure: the geom's id), the roll beyond roll_limit (the figure: phi)."""
+    physics step between the ground and a geom that is not a tyre (the figure: the geom's
+    id), the roll beyond roll_limit (the figure: phi)."""
     for a in (p.qpos, p.qvel):
         for i in range(len(a)):
             if not np.isfinite(a[i]):
@@ -123,7 +127,8 @@ def motorcycle_failure(p: MotorcycleRecord, geoms: np.ndarray) -> tuple[int, flo
     for i in p.unstable:
         if p.warning[i] > 0:
             return fc.MUJOCO_WARNING, float(i)
-    for c in range(geoms.shape[0]):
+    geoms = p.contact_geom
+    for c in range(p.ncon[0]):
         for j in range(2):
             if not p.allowed[geoms[c, j]]:
                 return fc.TOUCHED, float(geoms[c, j])
