@@ -7,6 +7,8 @@ every step (collision runs before actuation inside mj_step).
 
 from __future__ import annotations
 
+import gc
+import weakref
 from pathlib import Path
 
 import mujoco
@@ -105,3 +107,20 @@ def test_contact_views_refuse_an_mjdata_without_contacts() -> None:
     assert d.ncon == 0
     with pytest.raises(ContactLayoutError, match="no contact"):
         contact_views(m, d)
+
+
+def test_the_contact_views_keep_their_mjdata_alive() -> None:
+    """A record that outlives its plant still reads live memory: the views hold MjData."""
+    plant = MujocoMotorcyclePlant()
+    ncon, geom = plant.record.ncon, plant.record.contact_geom
+    alive = weakref.ref(plant.mjdata)
+    del plant
+    gc.collect()
+    assert alive() is not None
+    assert int(ncon[0]) == alive().ncon  # type: ignore[union-attr]
+    del ncon
+    gc.collect()
+    assert alive() is not None  # geom still holds it
+    del geom
+    gc.collect()
+    assert alive() is None

@@ -14,6 +14,7 @@ MjData's memory stand in for it, made once per MjData:
 
 `contact_views` checks both against the bindings before it returns them, and
 tests/test_plant_contacts.py compares them with `d.contact.geom` at every step of runs.
+Each view keeps its MjData alive, as the bindings' own arrays do.
 """
 
 from __future__ import annotations
@@ -36,7 +37,9 @@ def contact_views(m: mujoco.MjModel, d: mujoco.MjData) -> tuple[np.ndarray, np.n
     """
     timer = d.timer.duration
     ncon_at = timer.__array_interface__["data"][0] + timer.shape[0] * timer.strides[0]
-    ncon = np.ctypeslib.as_array((ctypes.c_int32 * 1).from_address(ncon_at))
+    cell = (ctypes.c_int32 * 1).from_address(ncon_at)
+    cell.owner = d  # type: ignore[attr-defined]  # the memory's owner outlives the view
+    ncon = np.ctypeslib.as_array(cell)
     if d.ncon < 1:
         raise ContactLayoutError("no contact to locate MjData's contact array by")
     if int(ncon[0]) != d.ncon:
@@ -46,6 +49,7 @@ def contact_views(m: mujoco.MjModel, d: mujoco.MjData) -> tuple[np.ndarray, np.n
     first = pairs.__array_interface__["data"][0]
     rows = max(1, d.narena // stride)  # no more contacts fit in the arena
     raw = (ctypes.c_char * ((rows - 1) * stride + 8)).from_address(first)  # to the last pair
+    raw.owner = d  # type: ignore[attr-defined]
     geom = np.ndarray((rows, 2), dtype=np.int32, buffer=raw, strides=(stride, 4))
     if not np.array_equal(geom[: d.ncon], pairs):
         raise ContactLayoutError("MjData's contact pairs are not where the bindings say")
