@@ -12,10 +12,10 @@ the five stages of harness/pipeline/stages.py, written once as kernels:
 When every stage is built in, a block of steps (BLOCK_S of simulated time) is one call of
 `step.control_steps` (compiled, or run as written on the interpreted backend). When the
 controller or the estimator is a Python plugin, the same stage kernels run one by one
-around it (`_Stages`). A stage that ends the
-run returns a code; `failure_of_step` turns it into a typed `Failure` (status, reason,
-time) at the step where it happened. A plugin's exception of a known kind is turned into
-one by `failure_of`. No decision depends on the wording of a message.
+around it (`_Stages`). A stage that ends the run returns a code; `failure_of_step` turns
+it into a typed `Failure` (status, reason, time) at the step where it happened. A
+plugin's exception of a known kind is turned into one by `failure_of`. No decision
+depends on the wording of a message.
 """
 
 from __future__ import annotations

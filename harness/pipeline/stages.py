@@ -8,8 +8,7 @@
 
 `step.control_step` runs them all when every stage is built in (`step.control_steps` a
 block of such steps in one compiled call); harness/loop.py runs them one by one around a
-plugin. Each returns a code
-(harness/pipeline/codes.py) and the figures its failure needs.
+plugin. Each returns a code (harness/pipeline/codes.py) and the figures its failure needs.
 """
 
 from __future__ import annotations

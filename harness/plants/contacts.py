@@ -35,13 +35,13 @@ def contact_views(m: mujoco.MjModel, d: mujoco.MjData) -> tuple[np.ndarray, np.n
     d must have a contact now (a vehicle resting on the ground after mj_forward): that is
     when the bindings give the contact array's address.
     """
+    if d.ncon < 1:
+        raise ContactLayoutError("no contact to locate MjData's contact array by")
     timer = d.timer.duration
     ncon_at = timer.__array_interface__["data"][0] + timer.shape[0] * timer.strides[0]
     cell = (ctypes.c_int32 * 1).from_address(ncon_at)
     cell.owner = d  # type: ignore[attr-defined]  # the memory's owner outlives the view
     ncon = np.ctypeslib.as_array(cell)
-    if d.ncon < 1:
-        raise ContactLayoutError("no contact to locate MjData's contact array by")
     if int(ncon[0]) != d.ncon:
         raise ContactLayoutError(f"MjData's ncon is not after its timers (read {ncon[0]})")
     pairs = d.contact.geom
